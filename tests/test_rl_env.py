@@ -112,6 +112,30 @@ def test_residual_spin_turns_about_the_nozzle_axis_only(plate):
     assert env._measured_spin(R) == pytest.approx(np.arctan2(np.sin(env.spin), np.cos(env.spin)), abs=1e-5)
 
 
+@pytest.mark.parametrize("direction", [1.0, -1.0])
+def test_a_start_at_half_a_turn_can_spin_either_way(plate, direction):
+    """On the full-turn range -180°..180° a start at +180° is the pose at -180°: the
+    residual spin wraps instead of being clipped at the end it happens to land on."""
+    env = make_env(plate, start_spin_deg=180.0)
+    env.reset(options={"noise": False})
+    spin0 = env.spin
+    a = np.zeros(6)
+    a[5] = direction
+    for _ in range(5):
+        env.step(a)
+    turned = np.angle(np.exp(1j * (env.spin - spin0)))
+    assert turned == pytest.approx(direction * 5 * env.cfg.scales.residual_spin_rad_s * env.dt, rel=1e-6)
+
+
+def test_start_spins_hold_half_a_turn_once():
+    from seamgen.rl.env import start_spins
+
+    full = start_spins(-np.pi, np.pi, 10 * DEG)
+    assert len(full) == 36 and np.isclose(np.abs(full), np.pi).sum() == 1 and abs(full[0]) < 1e-9
+    part = start_spins(-90 * DEG, 90 * DEG, 10 * DEG)
+    assert len(part) == 19 and np.isclose(part, 90 * DEG).any() and np.isclose(part, -90 * DEG).any()
+
+
 def test_tilt_residual_is_bounded(plate):
     env = make_env(plate)
     env.reset(options={"noise": False})

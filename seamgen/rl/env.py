@@ -145,6 +145,29 @@ def spin_range(wc) -> tuple[float, float]:
     return lo * DEG, hi * DEG
 
 
+def is_full_turn(lo: float, hi: float) -> bool:
+    """A rotation range of a whole turn or more has no ends: -180° and +180° are one pose."""
+    return hi - lo >= 2 * np.pi - 1e-9
+
+
+def limit_spin(spin: float, lo: float, hi: float) -> float:
+    """Keep a nozzle rotation inside [lo, hi]: wrapped on a full turn (so a spin that
+    starts at ±180° can turn either way), clipped otherwise."""
+    if is_full_turn(lo, hi):
+        return float(lo + np.mod(spin - lo, 2 * np.pi))
+    return float(np.clip(spin, lo, hi))
+
+
+def start_spins(lo: float, hi: float, step: float) -> np.ndarray:
+    """The candidate start rotations, smallest first (ties go to the negative one); on a
+    full turn the end that repeats the start of the range is dropped, so which of the
+    two equal poses ±180° is taken cannot depend on round-off in IK."""
+    spins = np.arange(lo, hi + 1e-9, step)
+    if is_full_turn(lo, hi):
+        spins = spins[spins < lo + 2 * np.pi - 1e-9]
+    return spins[np.argsort(np.abs(spins), kind="stable")]
+
+
 def start_configs(wc, scene, cfg: EnvConfig = EnvConfig()) -> list[Start]:
     """A start per leg: every rotation about the nozzle axis (the planner's step) x every
     IK branch at the first reference pose; keep those inside the joint-limit margin and away
@@ -155,8 +178,7 @@ def start_configs(wc, scene, cfg: EnvConfig = EnvConfig()) -> list[Start]:
     chain, pl = wc.chain, wc.cell.planner
     lo, hi = spin_range(wc)
     step = pl.axis_rotation_step_deg * DEG
-    spins = np.arange(lo, hi + 1e-9, step) if cfg.start_spin_deg is None else np.array([cfg.start_spin_deg * DEG])
-    spins = spins[np.argsort(np.abs(spins), kind="stable")]  # ties go to the smaller rotation
+    spins = start_spins(lo, hi, step) if cfg.start_spin_deg is None else np.array([cfg.start_spin_deg * DEG])
     out = []
     for leg in wc.legs:
         T0 = leg.frames[0]
@@ -269,7 +291,7 @@ class SeamEnv(gym.Env):
             q = q + self.np_random.normal(0.0, self.cfg.start_noise_rad, q.shape)
         q = np.clip(q, self.chain.lower, self.chain.upper)
         self.s = 0.0
-        self.spin = float(np.clip(st.spin, self.spin_lo, self.spin_hi))
+        self.spin = limit_spin(st.spin, self.spin_lo, self.spin_hi)
         self.tilt = np.zeros(2)
         self.prev_action = np.zeros(6)
         self.steps = 0
@@ -303,7 +325,7 @@ class SeamEnv(gym.Env):
                 twist = np.concatenate([Rt @ (a[:3] * sc.twist_lin_m_s), Rt @ (a[3:] * sc.twist_ang_rad_s)])
             else:  # residual: feed-forward + P tracker of the offset reference, plus the correction
                 Ra = R0 @ self._offset_rotation(self.spin, self.tilt)
-                self.spin = float(np.clip(self.spin + a[5] * sc.residual_spin_rad_s * dt, self.spin_lo, self.spin_hi))
+                self.spin = limit_spin(self.spin + a[5] * sc.residual_spin_rad_s * dt, self.spin_lo, self.spin_hi)
                 tilt = self.tilt + a[3:5] * sc.residual_tilt_rad_s * dt
                 tmax = sc.tilt_max_deg * DEG
                 nt = float(np.linalg.norm(tilt))
