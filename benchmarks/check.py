@@ -53,9 +53,9 @@ def synthetic_cell(d: Path, speed_mm_s: float) -> Path:
 
 
 def synthetic(quick: bool) -> dict:
-    from seamgen.check.run import MotionBound, certify, check_run
-    from seamgen.plan.run import plan
-    from seamgen.run import write_run
+    from seamgen.check.stage import MotionBound, certify, check_run
+    from seamgen.plan.stage import plan
+    from seamgen.runfolder import write_run
     from seamgen.units import MM
     from seamgen.workcell import cell_to_yaml_dict, load_workcell
 
@@ -78,7 +78,7 @@ def synthetic(quick: bool) -> dict:
         arm = [k for k, p in enumerate(parts) if p.name != "nozzle"]
         noz = [k for k, p in enumerate(parts) if p.name == "nozzle"]
         res_m = wc.cell.motion.check_resolution_mm * MM
-        from seamgen.check.run import body_measure
+        from seamgen.check.stage import body_measure
 
         reps = 1 if quick else 3
         ts, ev = [], 0
@@ -120,7 +120,7 @@ def synthetic(quick: bool) -> dict:
 
 
 def example_cells(runs_dir: Path | None) -> dict:
-    from seamgen.check.run import check_run
+    from seamgen.check.stage import check_run
 
     out = {}
     for name in CELLS:

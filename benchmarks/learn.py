@@ -82,7 +82,7 @@ def run_ppo(wc, scene, cfg) -> dict:
 
 
 def run_planner(wc, scene, planner: str) -> dict:
-    from seamgen.plan.run import plan
+    from seamgen.plan.stage import plan
 
     t = time.perf_counter()
     out = plan(wc, planner, scene)
@@ -195,7 +195,7 @@ def main() -> None:
         print(table(json.loads(args.out.read_text())))
         return
 
-    from seamgen.plan.run import make_scene
+    from seamgen.plan.stage import make_scene
     from seamgen.rl.config import TrainConfig
     from seamgen.workcell import load_workcell
 

@@ -13,7 +13,7 @@ import statistics
 import time
 from pathlib import Path
 
-from seamgen.plan.run import make_scene, plan
+from seamgen.plan.stage import make_scene, plan
 from seamgen.workcell import load_workcell
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -67,7 +67,7 @@ def checked_run(name: str, runs_dir: Path, dest: Path) -> dict:
 
 def program_bytes(folder: Path, fmt: str) -> dict[str, str]:
     """The program files of the format in the folder, decoded without newline translation."""
-    from seamgen.program.verify import SUFFIXES
+    from seamgen.verify import SUFFIXES
 
     return {p.name: p.read_bytes().decode("utf-8") for p in sorted(folder.iterdir())
             if p.is_file() and p.suffix.lower() in SUFFIXES[fmt]}
@@ -79,7 +79,7 @@ def median(xs: list[float]) -> float:
 
 def bench_variant(run: Path, out: Path, fmt: str, options: dict, repeats: int) -> dict:
     from seamgen.program import export_program, format_module
-    from seamgen.program.verify import verify_program
+    from seamgen.verify import verify_program
 
     export_s, stats = [], None
     for _ in range(repeats):

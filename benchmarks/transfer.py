@@ -88,7 +88,7 @@ def closest(evals) -> dict:
 def policy_evals(wc, trajectory: dict) -> list:
     """The exact evaluation of a rollout's joint path, per leg (learn() returns arrays only)."""
     from seamgen.plan.evaluate import evaluate_leg
-    from seamgen.plan.run import make_scene
+    from seamgen.plan.stage import make_scene
 
     scene = make_scene(wc)
     legs = {leg.id: leg for leg in wc.legs}
@@ -107,8 +107,8 @@ def figures(metrics: dict, gates: dict, wall: float) -> dict:
 
 
 def check(wc, outcome, folder: Path, policy_dir: Path | None) -> dict:
-    from seamgen.check.run import check_run
-    from seamgen.run import write_run
+    from seamgen.check.stage import check_run
+    from seamgen.runfolder import write_run
     from seamgen.workcell import cell_to_yaml_dict
 
     run = write_run(folder, cell_to_yaml_dict(wc.cell), outcome.trajectory, outcome.metrics,
@@ -123,7 +123,7 @@ def check(wc, outcome, folder: Path, policy_dir: Path | None) -> dict:
 
 
 def run_variant(cell: str, cell_yaml: Path, folder: Path, nominal, do_check: bool) -> dict:
-    from seamgen.plan.run import plan
+    from seamgen.plan.stage import plan
     from seamgen.rl.bundle import check_inputs, load_bundle
     from seamgen.rl.config import TrainConfig
     from seamgen.rl.train import learn

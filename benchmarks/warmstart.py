@@ -17,7 +17,7 @@ from pathlib import Path
 
 import yaml
 
-from seamgen.plan.run import make_scene
+from seamgen.plan.stage import make_scene
 from seamgen.rl.bundle import load_bundle
 from seamgen.rl.config import TrainConfig
 from seamgen.rl.env import start_configs

@@ -62,7 +62,7 @@ def cells_with_yaml():
 
 def plan_cell(name, cache=None):
     """(workcell, q (M, n), tcp (M, 4, 4), metrics) of the `search` plan, cached if asked."""
-    from seamgen.plan.run import plan
+    from seamgen.plan.stage import plan
     from seamgen.workcell import load_workcell
 
     wc = load_workcell(None, None, os.path.join(HERE, name, "cell.yaml"))

@@ -4,7 +4,7 @@ What it shows: the four library calls behind `seamgen plan --planner search`,
 `seamgen check` and `seamgen export --format krl`:
 
 1. `load_workcell` resolves cells/door_inner/cell.yaml into robot chain, body and seam legs;
-2. `seamgen.plan.run.plan(wc, "search")` plans the seam (nozzle rotation x IK branches,
+2. `seamgen.plan.stage.plan(wc, "search")` plans the seam (nozzle rotation x IK branches,
    dynamic programming) and `write_run` stores the run folder;
 3. `check_run` times the path (TOPP-RA, Ruckig) and checks it continuously for collisions
    and limits;
@@ -23,10 +23,10 @@ import sys
 import tempfile
 from pathlib import Path
 
-from seamgen.check.run import check_run
-from seamgen.plan.run import plan
+from seamgen.check.stage import check_run
+from seamgen.plan.stage import plan
 from seamgen.program import export_program
-from seamgen.run import write_run
+from seamgen.runfolder import write_run
 from seamgen.workcell import cell_to_yaml_dict, load_workcell
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -30,10 +30,10 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from seamgen.plan.run import plan
+from seamgen.plan.stage import plan
 from seamgen.rl.config import PPOConfig, TrainConfig
 from seamgen.rl.train import checkpoint_dir, learn
-from seamgen.run import write_run
+from seamgen.runfolder import write_run
 from seamgen.workcell import cell_to_yaml_dict, load_workcell
 
 SEAM_MM = 200.0  # straight seam length

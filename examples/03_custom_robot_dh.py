@@ -39,9 +39,9 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from seamgen.plan.run import plan
+from seamgen.plan.stage import plan
 from seamgen.robots.kinematics import Chain
-from seamgen.run import write_run
+from seamgen.runfolder import write_run
 from seamgen.workcell import cell_to_yaml_dict, load_workcell
 
 # UR5e, standard DH: (alpha deg, a mm, d mm); theta offsets 0, every joint +-360 deg, 180 deg/s

@@ -13,7 +13,7 @@ from seamgen.cell.load import load_cell, load_mesh, load_seams
 from seamgen.cell.models import Body, Cell, SeamRef
 from seamgen.errors import CellError
 from seamgen.geometry.seam import SeamLeg, build_legs
-from seamgen.io import sha256_file
+from seamgen.files import sha256_file
 from seamgen.robots.kinematics import Chain
 from seamgen.robots.library import BUILTIN_HOME_DEG, load_robot
 from seamgen.robots.model import RobotModel

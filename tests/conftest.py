@@ -88,9 +88,9 @@ def checked_run(tmp_path_factory):
     def make(cell: str, planner: str = "search") -> Path:
         key = (cell, planner)
         if key not in _CHECKED:
-            from seamgen.check.run import check_run
-            from seamgen.plan.run import plan
-            from seamgen.run import write_run
+            from seamgen.check.stage import check_run
+            from seamgen.plan.stage import plan
+            from seamgen.runfolder import write_run
             from seamgen.workcell import cell_to_yaml_dict, load_workcell
 
             run = tmp_path_factory.mktemp(f"{cell}-{planner}") / "run"
@@ -113,7 +113,7 @@ def door_run(checked_run):
 
 @pytest.fixture(scope="session")
 def door_motion(door_run):
-    """The motion list of door_run (seamgen.program.motion.build_motion_list)."""
-    from seamgen.program.motion import build_motion_list
+    """The motion list of door_run (seamgen.program.motionlist.build_motion_list)."""
+    from seamgen.program.motionlist import build_motion_list
 
     return build_motion_list(door_run)

@@ -1,4 +1,4 @@
-"""Hypothesis strategies: random controller-neutral motion lists (seamgen.program.motion)
+"""Hypothesis strategies: random controller-neutral motion lists (seamgen.program.motionlist)
 for the post-processors' round-trip tests. Poses are random rigid transforms, joint values
 random within +-180 deg (A5 away from 0 so configuration labels are well defined), speeds,
 blend distances and gun delays random; names are random seam ids (sanitised by the
@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from seamgen.program.config import kuka_status_turn
-from seamgen.program.motion import Frame, GunEvent, Lin, MotionList, Ptp, SeamProgram
+from seamgen.program.motionlist import Frame, GunEvent, Lin, MotionList, Ptp, SeamProgram
 
 finite = dict(allow_nan=False, allow_infinity=False)
 

@@ -71,7 +71,7 @@ def test_dh_robot_from_a_cell_file_plans(tmp_path):
     wc = load_workcell(None, None, tmp_path / "c.yaml")
     assert wc.robot.name == "rb5_850e" and wc.robot.n == 6
     assert all(m is not None for m in wc.robot.link_meshes[1:])
-    from seamgen.plan.run import plan
+    from seamgen.plan.stage import plan
 
     out = plan(wc, "search")
     assert out.metrics["tracking_error_mm"]["max"] < 0.01, out.metrics

@@ -14,7 +14,7 @@ import yaml
 
 from conftest import run_cli
 from seamgen.cell.models import Tool
-from seamgen.check.run import MotionBound, check_collisions, part_rates
+from seamgen.check.stage import MotionBound, check_collisions, part_rates
 from seamgen.collision.scene import CollisionScene
 from seamgen.motion.trajectory import Trajectory
 from seamgen.robots.kinematics import Chain
@@ -36,8 +36,8 @@ def plate_run(tmp_path_factory):
     write_seam(d / "seam.csv", line_seam())
     (d / "cell.yaml").write_text("robot: kr16\nbody: {mesh: body.stl, units: mm, xyz_mm: [1000, 0, 500]}\n"
                                  "tool: {tcp_mm: [0, 0, 250]}\nseams: [{file: seam.csv}]\n")
-    from seamgen.plan.run import plan
-    from seamgen.run import write_run
+    from seamgen.plan.stage import plan
+    from seamgen.runfolder import write_run
     from seamgen.workcell import cell_to_yaml_dict
 
     wc = load_workcell(None, None, d / "cell.yaml")

@@ -18,7 +18,7 @@ from strategies import motion_lists, poses
 from seamgen.errors import ProgramError
 from seamgen.motion.trajectory import Trajectory
 from seamgen.program import csvout
-from seamgen.program.motion import Lin, Ptp, build_motion_list
+from seamgen.program.motionlist import Lin, Ptp, build_motion_list
 
 POS_TOL = 0.5e-6 * math.sqrt(3) + 1e-12  # 3 decimals in mm
 ROT_TOL = math.radians(1e-4)  # 4 decimals in deg (three angles)

@@ -17,7 +17,7 @@ from conftest import run_cli
 from scipy.spatial.transform import Rotation, Slerp
 
 from seamgen.program.fmt import matrix_from_abc, num, sanitize_name, unique_names
-from seamgen.program.motion import kuka_status_turn
+from seamgen.program.motionlist import kuka_status_turn
 
 TOL_MM, TOL_DEG = 0.3, 0.5
 NAME = re.compile(r"^[A-Z_][A-Z0-9_]{0,23}$")
@@ -251,7 +251,7 @@ def test_fmt_core():
 
 def test_export_leaves_the_run_unchanged(door_run, capsys):
     """Export reads the run and writes only below RUN/programs/."""
-    from seamgen.io import sha256_file
+    from seamgen.files import sha256_file
 
     before = {p.name: sha256_file(p) for p in door_run.iterdir() if p.is_file()}
     code, _, err = run_cli(["export", door_run, "--format", "csv"], capsys)
@@ -262,7 +262,7 @@ def test_export_leaves_the_run_unchanged(door_run, capsys):
 
 def test_ptp_via_points_are_found():
     """A PTP leg that stops at a via point inside it (qd = 0 there) exports that stop."""
-    from seamgen.program.motion import _rest_points
+    from seamgen.program.motionlist import _rest_points
 
     class T:
         pass
@@ -303,7 +303,7 @@ def test_ptp_split_into_legs_exports_via_points(door_run, tmp_path, capsys):
     import shutil
 
     from seamgen.motion.trajectory import Trajectory
-    from seamgen.run import npz_bytes
+    from seamgen.runfolder import npz_bytes
 
     run = tmp_path / "run"
     shutil.copytree(door_run, run, ignore=shutil.ignore_patterns("programs"))

@@ -19,7 +19,7 @@ from strategies import motion_lists, SyntheticConfigs
 
 from seamgen.errors import ProgramError
 from seamgen.program import krl
-from seamgen.program.motion import Lin, Ptp
+from seamgen.program.motionlist import Lin, Ptp
 
 HYP = settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 POS_M = 0.5e-6 + 1e-12  # printed precision: 0.001 mm, 0.0001 deg
@@ -145,7 +145,7 @@ def test_ptp_blending_is_written():
 
 def _fixed_list():
     """A small motion list by hand: one seam, a blended via, a blended pre-point."""
-    from seamgen.program.motion import Frame, GunEvent, MotionList, SeamProgram
+    from seamgen.program.motionlist import Frame, GunEvent, MotionList, SeamProgram
 
     def pose(x):
         T = np.eye(4)
@@ -179,7 +179,7 @@ def door_files(door_run, tmp_path_factory):
 
 
 def test_door_inner_export_round_trips_and_both_styles_agree(door_run, door_files):
-    from seamgen.program.motion import build_motion_list
+    from seamgen.program.motionlist import build_motion_list
 
     expert, inline = door_files
     assert "export.json" in expert  # kept verbatim next to the program
@@ -344,9 +344,9 @@ def test_status_turn_selects_the_checked_solution(checked_run, cell, tmp_path):
     TCP image.tool), all IK solutions; the solutions labelled with the written (S, T) must
     hold the checked joint solution (nearest within 0.5 deg per joint), and the nearest of
     all solutions carries that label."""
-    from seamgen.check.run import load_run_cell
+    from seamgen.runfolder import load_workcell as load_run_cell
     from seamgen.program.config import Configurations
-    from seamgen.program.motion import build_motion_list
+    from seamgen.program.motionlist import build_motion_list
     from seamgen.robots.kinematics import Chain
 
     run = checked_run(cell)

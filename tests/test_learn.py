@@ -156,7 +156,7 @@ def test_learning_curve_rises_on_a_short_seam(tmp_path):
     start selection picks (-130 deg): the plain tracker (residual 0) passes the wrist 5 mm
     from the fender. With a fixed seed a tiny budget learns to turn about the nozzle axis:
     the deterministic evaluation's clearance and return rise."""
-    from seamgen.plan.run import make_scene
+    from seamgen.plan.stage import make_scene
     from seamgen.rl.config import TrainConfig
     from seamgen.rl.env import start_configs
     from seamgen.rl.train import train

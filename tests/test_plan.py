@@ -8,7 +8,7 @@ import numpy as np
 import yaml
 
 from conftest import run_cli
-from seamgen.plan.run import plan
+from seamgen.plan.stage import plan
 from seamgen.workcell import load_workcell
 
 

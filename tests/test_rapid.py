@@ -23,7 +23,7 @@ from strategies import motion_lists
 from seamgen.errors import ProgramError
 from seamgen.program import rapid
 from seamgen.program.config import Configurations
-from seamgen.program.motion import Lin, Ptp
+from seamgen.program.motionlist import Lin, Ptp
 
 MOD = "SEAMGEN.mod"
 

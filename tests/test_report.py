@@ -118,7 +118,8 @@ def test_series_agree_with_metrics(door):
     """What the plots show is what `seamgen check` measured: per-sample tracking and axis
     maxima equal metrics.json's, the sampled clearance minimum is at most the check's
     resolution below its certified minimum and close to it."""
-    from seamgen.check.run import CUTOFF_M, load_run_cell
+    from seamgen.check import CUTOFF_M
+    from seamgen.runfolder import load_workcell as load_run_cell
     from seamgen.collision.scene import CollisionScene
     from seamgen.motion.trajectory import Trajectory
     from seamgen.report.data import MAX_CLEARANCE_SAMPLES, sample_series

@@ -30,7 +30,7 @@ def plate(tmp_path_factory):
         "body: {mesh: body.stl, units: mm, xyz_mm: [1000, 0, 500]}\n"
         "tool: {tcp_mm: [0, 0, 250]}\n"
         "seams: [{file: seam.csv}]\n")
-    from seamgen.plan.run import make_scene
+    from seamgen.plan.stage import make_scene
 
     wc = load_workcell(None, None, d / "cell.yaml")
     scene = make_scene(wc)

@@ -9,7 +9,7 @@ import pytest
 
 from conftest import line_seam, write_plate, write_seam
 from seamgen.errors import CellError
-from seamgen.motion.program import CartesianPass, PtpMove, build_program, smooth_orientation
+from seamgen.motion.assembly import CartesianPass, PtpMove, build_program, smooth_orientation
 from seamgen.motion.timing import Limits, time_pass, time_program
 from seamgen.motion.trajectory import Trajectory
 from seamgen.plan.naive import plan_naive
@@ -223,12 +223,11 @@ def test_end_curves_pass_over_candidates_that_are_not_clear_of_the_body(door_run
     would take anyway (no change for a cell that passes); refused candidates are passed over
     (all heights and turn options first, then the rise leaned along the seam); when none is
     clear the first one the joints can follow comes back, marked clear: False."""
-    from seamgen.check.run import load_run_cell, untimed_path
-    from seamgen.motion.program import CURVE_LEANS, CURVE_SCALES, build_pass, split_path
+    from seamgen import runfolder
+    from seamgen.motion.assembly import CURVE_LEANS, CURVE_SCALES, build_pass, split_path
 
-    wc = load_run_cell(door_run)
-    with np.load(door_run / "trajectory.npz") as npz:
-        leg_id, q = split_path(untimed_path(npz))[0]
+    wc = runfolder.load_workcell(door_run)
+    leg_id, q = split_path(runfolder.read_untimed_path(door_run))[0]
     leg = {lg.id: lg for lg in wc.legs}[leg_id]
     args = (wc.chain, leg, q, wc.cell.motion, wc.cell.process.spacing_mm * MM, wc.cell.process.axis_tolerance_deg * DEG)
     plain = build_pass(*args)

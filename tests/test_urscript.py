@@ -17,7 +17,7 @@ from strategies import motion_lists, SyntheticConfigs
 
 from seamgen.errors import ProgramError
 from seamgen.program import urscript as ur
-from seamgen.program.motion import Lin, Ptp, build_motion_list
+from seamgen.program.motionlist import Lin, Ptp, build_motion_list
 
 POS_TOL = 0.5e-6 * math.sqrt(3) + 1e-12  # 6 decimals in m
 ROT_TOL = 2e-6  # 6 decimals of a rotation vector (rad), plus the angle's sensitivity near pi
@@ -168,7 +168,7 @@ def small_program() -> str:
 
 
 def _door_like():
-    from seamgen.program.motion import Frame, GunEvent, MotionList, SeamProgram
+    from seamgen.program.motionlist import Frame, GunEvent, MotionList, SeamProgram
 
     T = np.eye(4)
     T[:3, 3] = [0.5, 0.1, 0.3]

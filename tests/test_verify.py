@@ -19,7 +19,7 @@ from conftest import run_cli
 from seamgen.program import FORMATS, MODULES
 from seamgen.program.fmt import matrix_from_abc
 from seamgen.program.image import GunSwitch, ProgramImage, Step
-from seamgen.program.motion import Ptp, build_motion_list
+from seamgen.program.motionlist import Ptp, build_motion_list
 
 LIN_LINE = re.compile(r"^LIN (X\w+)\b.*;\s*(\w+)", re.M)
 TRIGGER = re.compile(r"^TRIGGER WHEN DISTANCE=\d DELAY=-?\d+ DO \$OUT\[\d+\]=(TRUE|FALSE).*$", re.M)
@@ -127,7 +127,7 @@ def reader_or_skip(fmt: str):
 # -- the interpretation on its own (no parser) --------------------------------------------
 @pytest.fixture(scope="module")
 def door_image(door_run):
-    from seamgen.motion.trajectory import load_trajectory
+    from seamgen.runfolder import load_trajectory
 
     ml, _, wc = build_motion_list(door_run)
     return image_from_motion_list(ml), wc, load_trajectory(door_run)
@@ -136,7 +136,7 @@ def door_image(door_run):
 def test_motion_list_image_verifies(door_image):
     """The interpretation of the motion list itself: on the checked path within the export
     tolerance, every sample inside the limits, PTP profiles within the scaled velocity."""
-    from seamgen.program.verify import verify_image
+    from seamgen.verify import verify_image
 
     image, wc, ref = door_image
     interp, m, gates, viol = verify_image(image, wc, ref)
@@ -165,7 +165,7 @@ def test_motion_list_image_verifies(door_image):
             assert np.linalg.norm(traj.tcp[k[-1], :3, 3] - p) < 1e-5, st.label
     assert blended == sum(s.kind == "lin" for s in image.steps) - 1  # one pass: all but its last LIN
     # the gun opens and closes where the checked run switched it (delays: 0.1 ms at 100 mm/s)
-    from seamgen.program.verify import beads
+    from seamgen.verify import beads
 
     (p_prog, _, _), = beads(traj)
     (p_ref, _, _), = beads(ref)
@@ -180,7 +180,7 @@ def test_cartesian_ptp_takes_the_written_configuration(door_image):
     """The PTP to the pre-point goes to the IK solution whose S/T is the written one: the
     exported one reproduces the checked joints; another existing label gives that solution."""
     from seamgen.program.config import Configurations
-    from seamgen.program.verify import cartesian_solutions, interpret, program_chain
+    from seamgen.verify import cartesian_solutions, interpret, program_chain
 
     image, wc, ref = door_image
     i = next(k for k, st in enumerate(image.steps) if st.kind == "ptp" and st.pose is not None)
@@ -205,7 +205,7 @@ def test_cartesian_ptp_takes_the_written_configuration(door_image):
 
 
 def test_ptp_profile_respects_limits():
-    from seamgen.program.verify import _ptp_eval, _ptp_profile
+    from seamgen.verify import _ptp_eval, _ptp_profile
 
     dq = np.array([1.0, -0.5, 0.2, 0.0, 2.0, 0.1])
     vmax = np.array([2.0, 2.0, 2.0, 4.0, 4.0, 8.0])
@@ -226,7 +226,7 @@ def test_every_format_verifies(fmt, door_run, door_krl, tmp_path, capsys):
     """The door_inner export of every format that reads programs back verifies: on the
     checked path, all of the bead covered, no collision. KRL: the folder, the run from
     export.json; the others: a file of the folder (all files of its format are read)."""
-    from seamgen.program.verify import SUFFIXES
+    from seamgen.verify import SUFFIXES
 
     reader_or_skip(fmt)
     if fmt == "krl":
@@ -371,7 +371,7 @@ def test_deleted_lin_block_fails_coverage(door_krl, tmp_path, capsys):
 
 
 def test_unreachable_point_is_named(door_krl, door_run, tmp_path, capsys):
-    from seamgen.check.run import load_run_cell
+    from seamgen.runfolder import load_workcell as load_run_cell
 
     wc = load_run_cell(door_run)
     B = wc.cell.body.matrix()
@@ -441,7 +441,7 @@ def test_blend_curve_of_a_right_angle():
     d after it, tangent to both lines there (position and tangent continuous with the
     segments), passes the corner at the model's analytic d sin(45 deg) / 2, is parameterised
     by arc length, and its length is the parabola's (and the sum of its samples' steps)."""
-    from seamgen.program.verify import Blend, LinSegment
+    from seamgen.verify import Blend, LinSegment
 
     d, v = 0.010, 0.1
     A, P, E = _pose([-0.1, 0, 0]), _pose([0, 0, 0], _rz(0.2)), _pose([0, 0.1, 0], _rz(0.5))
@@ -484,7 +484,7 @@ def test_blend_is_sampled_at_the_programmed_speed(door_image):
     pre-point, blended with 10 mm. The samples run on the parabola sqrt(-x) + sqrt(y) =
     sqrt(d) (corner coordinates), every <= 12 ms at the programmed speed; the blend costs
     its length / v; its samples belong to the corner's LIN, the next LIN starts where it ends."""
-    from seamgen.program.verify import _tcp_speed, interpret
+    from seamgen.verify import _tcp_speed, interpret
 
     image, wc, _ = door_image
     ipre = next(k for k, st in enumerate(image.steps) if st.kind == "ptp" and st.pose is not None)
@@ -528,9 +528,9 @@ def test_rapid_confdata_is_checked_at_the_blended_target(cell, checked_run, tmp_
     not end there but d after it, where a joint near a quadrant boundary (A4, A6 ~ 0) can be
     in the next quadrant already: verify compares the confdata at the target (solved from
     the blend's nearest sample), and the RAPID exports of these cells pass."""
-    from seamgen.check.run import load_run_cell
+    from seamgen.runfolder import load_workcell as load_run_cell
     from seamgen.program.config import Configurations
-    from seamgen.program.verify import verify_program
+    from seamgen.verify import verify_program
 
     reader_or_skip("rapid")
     run = checked_run(cell)
@@ -571,7 +571,7 @@ def test_door_krl_export_verifies_with_blending(door_krl, tmp_path, capsys):
     passes, within the export tolerance (0.3 mm) of the checked path, and the blends are
     really run: no sample lies on a blended seal corner, each passes it at the analytic
     distance of its blend or farther (a sample falls on the curve, not always at its middle)."""
-    from seamgen.program.verify import verify_program
+    from seamgen.verify import verify_program
 
     prog = copy_program(door_krl, tmp_path / "krl")
     code, _, err = verify(prog, capsys)
@@ -594,7 +594,7 @@ def test_cdis_20mm_on_the_door_export(door_krl, tmp_path, capsys):
     corners are cut by at most ~0.2 mm and the bead stays on the checked path: verify passes,
     with the cut it simulates (nearest sample to the sharpest seal corner >= the clamped
     blend's analytic distance, > 0.1 mm) and a tracking figure that differs from the export's."""
-    from seamgen.program.verify import verify_program
+    from seamgen.verify import verify_program
 
     prog = copy_program(door_krl, tmp_path / "cdis20")
     src = prog / "SEAM_SEAM1.src"
@@ -623,7 +623,7 @@ def test_blend_that_cuts_a_real_corner_fails(door_image):
     60 mm segments. That program itself verifies against it; with C_DIS 20 mm the blend
     cuts the kink by d sin(5 deg) / 2 = 0.87 mm: tracking and coverage fail, named at that
     point's LIN."""
-    from seamgen.program.verify import interpret, verify_image
+    from seamgen.verify import interpret, verify_image
 
     image, wc, _ = door_image
     on = next(g.step for g in image.guns if g.on)

@@ -54,8 +54,8 @@ def plan(
     out_dir: Optional[Path] = typer.Option(None, "--out", help="Run folder (default: seamgen-runs/<time>-<planner>)"),
 ):
     """Plan the seams with a classical baseline; writes RUN/cell.yaml, trajectory.npz, metrics.json."""
-    from seamgen.plan.run import plan as run_plan
-    from seamgen.run import new_run_path, write_run
+    from seamgen.plan.stage import plan as run_plan
+    from seamgen.runfolder import new_run_path, write_run
     from seamgen.workcell import cell_to_yaml_dict, load_workcell
 
     wc = load_workcell(body, seam, cell, robot)
@@ -155,7 +155,7 @@ def learn(
 
     from seamgen.rl.train import checkpoint_dir
     from seamgen.rl.train import learn as run_learn
-    from seamgen.run import new_run_path, write_run
+    from seamgen.runfolder import new_run_path, write_run
     from seamgen.workcell import cell_to_yaml_dict, load_workcell
 
     if load is not None and (resume or init_from is not None):
@@ -203,8 +203,8 @@ def check(
 ):
     """Time the run's joint paths (TOPP-RA seams, Ruckig PTP), check the timed trajectory
     (limits, speed, collisions, wrist) and update RUN/trajectory.npz and RUN/metrics.json."""
-    from seamgen.check.run import check_run
-    from seamgen.motion.program import MotionError
+    from seamgen.check.stage import check_run
+    from seamgen.motion.assembly import MotionError
 
     try:
         result, run_dir = check_run(run)
@@ -308,7 +308,7 @@ def verify(
     (collisions, clearance, joint limits and velocities) and compare it with the checked
     trajectory of its run (tracking, nozzle axis, coverage, sealing speed). Writes
     verify.json next to the program."""
-    from seamgen.program.verify import MAX_PRINTED, verify_program
+    from seamgen.verify import MAX_PRINTED, verify_program
 
     r = verify_program(program, run)
     m = r.metrics
@@ -384,7 +384,7 @@ def regress(
     """Replay every example cell with its shipped policy (no training): roll out, check,
     export every format, verify each, and compare with cells/<name>/expected.json."""
     from seamgen.regress import regress as run_regress
-    from seamgen.run import new_run_path
+    from seamgen.runfolder import new_run_path
 
     results = run_regress(cells_dir, out_dir or new_run_path("regress"), update=update, only=cell)
     t = Table("cell", "compared", "regressions", "wall s", "run", title="seamgen regress" + (" --update" if update else ""))

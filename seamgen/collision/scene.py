@@ -213,7 +213,7 @@ def covering_spheres(vertices: np.ndarray, cell: float) -> tuple[np.ndarray, np.
             try:
                 import io as _io
 
-                from seamgen.io import atomic_write_bytes
+                from seamgen.files import atomic_write_bytes
 
                 buf = _io.BytesIO()
                 np.savez(buf, C=_SPHERE_CACHE[key][0], r=_SPHERE_CACHE[key][1])

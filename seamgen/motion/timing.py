@@ -43,7 +43,7 @@ from toppra.constraint import JointAccelerationConstraint, JointVelocityConstrai
 from toppra.constraint.linear_constraint import LinearConstraint
 
 from seamgen.errors import CellError
-from seamgen.motion.program import CartesianPass, MotionError, Program, PtpMove
+from seamgen.motion.assembly import CartesianPass, MotionError, Program, PtpMove
 from seamgen.motion.trajectory import Trajectory
 from seamgen.units import DEG, MM
 

@@ -98,16 +98,3 @@ class Trajectory:
                    np.array(a["leg"], int), f("seam_s"), f("v_ref"), names("leg_names"), names("leg_kinds"),
                    names("leg_roles"), names("leg_seams"), f("leg_t").reshape(-1, 2), f("gun_on_t"), f("gun_off_t"))
 
-
-def load_trajectory(run) -> Trajectory:
-    """The timed trajectory of a checked run folder (RUN/trajectory.npz); errors name the file."""
-    from pathlib import Path
-
-    tpath = Path(run) / "trajectory.npz"
-    if not tpath.is_file():
-        raise RunFolderError("the run folder has no trajectory.npz (run `seamgen plan`, then `seamgen check`)", run)
-    try:
-        with np.load(tpath, allow_pickle=False) as npz:
-            return Trajectory.from_arrays(npz, tpath)
-    except (OSError, ValueError) as e:
-        raise RunFolderError(f"cannot read trajectory.npz ({e})", tpath) from None

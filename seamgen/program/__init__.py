@@ -3,7 +3,7 @@ reduction (reduce), the shared formatting core (fmt), configuration labels (conf
 post-processors (krl, rapid, urscript, csvout: each render / parse / format / image, see
 image.py) and what a program means once read back (image)."""
 
-from seamgen.program.motion import MotionList, build_motion_list, kuka_status_turn
+from seamgen.program.motionlist import MotionList, build_motion_list, kuka_status_turn
 
 __all__ = ["MotionList", "build_motion_list", "kuka_status_turn", "export_program", "FORMATS"]
 
@@ -23,17 +23,6 @@ def format_module(fmt: str):
     return importlib.import_module(f"seamgen.program.{MODULES[fmt]}")
 
 
-def check_failed_gates(run) -> list[str]:
-    """The quality gates RUN/metrics.json records as failed (by `seamgen check`)."""
-    import json
-
-    try:
-        gates = json.loads((run / "metrics.json").read_text()).get("gates", {})
-    except (OSError, ValueError, AttributeError):
-        return []
-    return [k for k, v in gates.items() if v is False]
-
-
 def export_program(run, fmt: str, out=None, tol_pos_mm: float | None = None, tol_ang_deg: float | None = None,
                    name: str | None = None, **options):
     """Write the program of a checked run in `fmt` into `out` (default RUN/programs/<fmt>),
@@ -42,20 +31,16 @@ def export_program(run, fmt: str, out=None, tol_pos_mm: float | None = None, tol
     options go to the format's render (e.g. KRL inline_forms=True)."""
     from pathlib import Path
 
-    from seamgen.io import atomic_write_json, atomic_write_text, staged_dir
-    from seamgen.program import motion as m
-    from seamgen.run import resolve_run
+    from seamgen import runfolder
+    from seamgen.program import motionlist as m
 
     module = format_module(fmt)
-    run = resolve_run(run)
+    run = runfolder.resolve_run(run)
     ml, traj, wc = build_motion_list(run, m.TOL_POS_MM if tol_pos_mm is None else tol_pos_mm,
                                      m.TOL_ANG_DEG if tol_ang_deg is None else tol_ang_deg)
     files = module.render(ml, name=name or "SEAMGEN", traj=traj, **options)
-    out = Path(out) if out is not None else run / "programs" / fmt
+    out = Path(out) if out is not None else runfolder.program_folder(run, fmt)
     stats = {"format": fmt, "run": str(run), **ml.stats(), "files": sorted(files),
-             "check_failed_gates": check_failed_gates(run)}
-    with staged_dir(out) as tmp:
-        for fname, text in files.items():
-            atomic_write_text(tmp / fname, text)
-        atomic_write_json(tmp / "export.json", stats)
+             "check_failed_gates": runfolder.failed_gates(run)}
+    runfolder.write_program(out, files, stats)
     return out, sorted(files), stats

@@ -22,7 +22,7 @@ from seamgen.errors import ProgramError
 from seamgen.motion.trajectory import Trajectory
 from seamgen.program.fmt import ang, frame_values, matrix_from_abc, num, pos
 from seamgen.program.image import GunSwitch, ProgramImage, Step
-from seamgen.program.motion import Lin, MotionList, Ptp
+from seamgen.program.motionlist import Lin, MotionList, Ptp
 
 POSE = ("x_mm", "y_mm", "z_mm", "a_deg", "b_deg", "c_deg")
 FRAMES = ("tool", "base", "robroot")

@@ -32,7 +32,7 @@ import numpy as np
 from seamgen.errors import ProgramError
 from seamgen.program.fmt import MAX_NAME, ang, frame_values, matrix_from_abc, num, pos, sanitize_name, unique_names
 from seamgen.program.image import GunSwitch, ProgramImage, Step
-from seamgen.program.motion import REDUCTION_BUDGET, Lin, MotionList, Ptp
+from seamgen.program.motionlist import REDUCTION_BUDGET, Lin, MotionList, Ptp
 
 GUN_OUTPUT = 17  # $OUT[n] that opens the sealing gun
 TOOL_NO = 1  # TOOL_DATA[n] / BASE_DATA[m] selected by the programs

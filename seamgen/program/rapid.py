@@ -30,7 +30,7 @@ from seamgen.errors import ProgramError
 from seamgen.program.fmt import ang, num, pos, sanitize_name, unique_names
 from seamgen.program.grammar import LineGrammar
 from seamgen.program.image import GunSwitch, ProgramImage, Step
-from seamgen.program.motion import Lin, MotionList, Ptp
+from seamgen.program.motionlist import Lin, MotionList, Ptp
 
 # assumptions, each in one place (stated in the program's comments)
 MAX_NAME = 32  # RAPID identifiers: at most 32 characters

@@ -24,7 +24,7 @@ from seamgen.errors import ProgramError, SeamgenError
 from seamgen.program.fmt import num, sanitize_name
 from seamgen.program.grammar import LineGrammar
 from seamgen.program.image import GunSwitch, ProgramImage, Step
-from seamgen.program.motion import Lin, MotionList, Ptp
+from seamgen.program.motionlist import Lin, MotionList, Ptp
 
 # assumptions, each in one place (stated in the program's header comments)
 GUN_OUTPUT = 0  # set_standard_digital_out(n, ..) that opens the sealing gun (0..7)

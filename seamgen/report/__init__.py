@@ -9,13 +9,13 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-REPORT_NAME = "report.html"
+from seamgen.runfolder import REPORT as REPORT_NAME
 
 
 def build_report(run: str | Path | None = None) -> tuple[str, Path]:
     """(HTML text, resolved run folder) of the report of a checked run."""
     from seamgen.report import data, figures, html
-    from seamgen.run import resolve_run
+    from seamgen.runfolder import resolve_run
 
     t0 = time.perf_counter()
     run = resolve_run(run)
@@ -34,14 +34,10 @@ def write_report(run: str | Path | None = None, out: str | Path | None = None) -
     """Write the report of a checked run (RUN defaults to seamgen-runs/latest) to `out`
     (a file, or a folder to put report.html in; default RUN/report.html), atomically.
     Returns the path written."""
-    from seamgen.io import atomic_write_text
+    from seamgen import runfolder
 
     text, run = build_report(run)
-    path = Path(out) if out is not None else run / REPORT_NAME
-    if path.is_dir():
-        path = path / REPORT_NAME
-    atomic_write_text(path, text)
-    return path
+    return runfolder.write_report(runfolder.report_path(run, out), text)
 
 
 __all__ = ["build_report", "write_report", "REPORT_NAME"]

@@ -5,15 +5,14 @@ s), converted once here from the run's SI values."""
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import yaml
 
+from seamgen import runfolder
 from seamgen.errors import RunFolderError
-from seamgen.motion.trajectory import Trajectory, load_trajectory
+from seamgen.motion.trajectory import Trajectory
 from seamgen.units import DEG, MM
 
 MAX_CLEARANCE_SAMPLES = 2000  # clearance is computed exactly (FCL) on at most this many samples
@@ -80,34 +79,6 @@ class ReportData:
     policy_inputs: dict | None = None
 
 
-# -- small readers --------------------------------------------------------------------
-def read_json(path: Path) -> dict:
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except OSError as e:
-        raise RunFolderError(f"cannot read {path.name} ({e.strerror})", path) from None
-    except ValueError:
-        raise RunFolderError(f"{path.name} is not valid JSON", path) from None
-    if not isinstance(data, dict):
-        raise RunFolderError(f"{path.name} is not a JSON object", path)
-    return data
-
-
-def _try_json(path: Path) -> dict | None:
-    try:
-        return read_json(path) if path.is_file() else None
-    except RunFolderError:
-        return None
-
-
-def _try_yaml(path: Path) -> dict | None:
-    try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except (OSError, yaml.YAMLError):
-        return None
-    return data if isinstance(data, dict) else None
-
-
 def cell_key(cell: dict) -> tuple | None:
     """What makes two runs comparable: the same body mesh and seam files (sha256)."""
     body = (cell.get("body") or {}).get("sha256")
@@ -127,7 +98,7 @@ def subsample(n: int, limit: int, keep: np.ndarray | None = None) -> np.ndarray:
 
 
 def sample_series(wc, traj: Trajectory, scene) -> Series:
-    from seamgen.check.run import CUTOFF_M, reference_errors, speed_profile
+    from seamgen.check.stage import CUTOFF_M, reference_errors, speed_profile
 
     track, axis = reference_errors(wc, traj)
     speed = speed_profile(traj, wc.chain)
@@ -237,7 +208,7 @@ def training(run: Path, metrics: dict) -> dict | None:
     """The `train` block of metrics.json (or of policy/meta.json) when the run trained or
     loaded a policy, with the requested budget from the policy's settings."""
     tr = metrics.get("train")
-    meta = _try_json(run / "policy" / "meta.json")
+    meta = runfolder.policy_meta(run)
     if not tr and meta:
         tr = meta.get("train")
     if not isinstance(tr, dict):
@@ -253,21 +224,7 @@ def training(run: Path, metrics: dict) -> dict | None:
     return out
 
 
-def program_exports(run: Path) -> list[dict]:
-    """One entry per RUN/programs/<format>/ with export.json (stats) and verify.json if present."""
-    root = run / "programs"
-    if not root.is_dir():
-        return []
-    out = []
-    for d in sorted(p for p in root.iterdir() if p.is_dir() and not p.name.startswith(".")):
-        export, verify = _try_json(d / "export.json"), _try_json(d / "verify.json")
-        if export is None and verify is None:
-            continue
-        out.append({"folder": d.name, "export": export, "verify": verify})
-    return out
-
-
-def _summary(path: Path, metrics: dict, cell: dict, this: bool) -> dict:
+def _summary(path: Path, metrics: dict, cell: dict, this: bool, mtime: float) -> dict:
     tr = metrics.get("train") or {}
     gates = metrics.get("gates") or {}
     return {"run": path.name, "path": str(path), "this": this, "planner": metrics.get("planner"),
@@ -280,7 +237,7 @@ def _summary(path: Path, metrics: dict, cell: dict, this: bool) -> dict:
             "speed_dev_max_pct": (metrics.get("speed_deviation_pct") or {}).get("max"),
             "min_clearance_mm": metrics.get("min_clearance_mm"), "collisions": metrics.get("collisions"),
             "wall_s": metrics.get("wall_s"), "train_timesteps": tr.get("timesteps"), "train_wall_s": tr.get("wall_s"),
-            "mtime": (path / "metrics.json").stat().st_mtime}
+            "mtime": mtime}
 
 
 def sibling_runs(run: Path, cell: dict, metrics: dict) -> list[dict]:
@@ -288,26 +245,10 @@ def sibling_runs(run: Path, cell: dict, metrics: dict) -> list[dict]:
     folder, this run first, then the newest others (at most MAX_SIBLINGS)."""
     key = cell_key(cell)
     here = run.resolve()
-    this = _summary(here, metrics, cell, True)
+    this = _summary(here, metrics, cell, True, runfolder.metrics_mtime(here))
     if key is None:
         return [this]
-    others, seen = [], {here}
-    try:
-        children = sorted(here.parent.iterdir())
-    except OSError:
-        children = []
-    for d in children:
-        if d.name.startswith(".") or not d.is_dir():
-            continue
-        real = d.resolve()
-        if real in seen:
-            continue
-        seen.add(real)
-        c = _try_yaml(real / "cell.yaml")
-        m = _try_json(real / "metrics.json")
-        if c is None or m is None or cell_key(c) != key:
-            continue
-        others.append(_summary(real, m, c, False))
+    others = [_summary(p, m, c, False, t) for p, c, m, t in runfolder.neighbour_runs(here) if cell_key(c) == key]
     others.sort(key=lambda s: -s["mtime"])
     return [this] + others[:MAX_SIBLINGS]
 
@@ -315,27 +256,20 @@ def sibling_runs(run: Path, cell: dict, metrics: dict) -> list[dict]:
 # -- all of it --------------------------------------------------------------------------
 def load(run: Path) -> ReportData:
     """Read and compute everything for the report of a checked run folder."""
-    from seamgen.check.run import CUTOFF_M, load_run_cell
+    from seamgen.check import CUTOFF_M
     from seamgen.collision.scene import CollisionScene
 
-    mpath, tpath = run / "metrics.json", run / "trajectory.npz"
-    if not mpath.is_file():
-        raise RunFolderError("the run folder has no metrics.json", run)
-    if not tpath.is_file():
-        raise RunFolderError("the run folder has no trajectory.npz", run)
-    metrics = read_json(mpath)
-    cell = _try_yaml(run / "cell.yaml")
-    if cell is None:
-        raise RunFolderError("cell.yaml is missing or not a YAML mapping", run / "cell.yaml")
-    traj = load_trajectory(run)
-    if metrics.get("cycle_time_s") is None or "check" not in metrics:
-        raise RunFolderError("metrics.json has no check results: run `seamgen check` on the run first", mpath)
-    wc = load_run_cell(run)
+    metrics = runfolder.read_metrics(run)
+    cell = runfolder.read_cell_dict(run)
+    traj = runfolder.load_trajectory(run)
+    if not runfolder.is_checked(metrics):
+        raise RunFolderError("metrics.json has no check results: run `seamgen check` on the run first", run / runfolder.METRICS)
+    wc = runfolder.load_workcell(run)
     scene = CollisionScene(wc.chain, wc.body, wc.cell.tool, cutoff=CUTOFF_M)
     series = sample_series(wc, traj, scene)
     vel = (metrics["check"].get("limits") or {}).get("velocity_deg_s")
     p = wc.cell.process
-    meta = _try_json(run / "policy" / "meta.json")
+    meta = runfolder.policy_meta(run)
     return ReportData(
         run=run, metrics=metrics, cell=cell, traj=traj, series=series, scene=scene_3d(wc, traj, metrics),
         limits={"names": list(wc.robot.joint_names), "lower_deg": (wc.chain.lower / DEG).tolist(),
@@ -344,5 +278,5 @@ def load(run: Path) -> ReportData:
         process={"clearance_mm": p.clearance_mm, "position_tolerance_mm": p.position_tolerance_mm,
                  "axis_tolerance_deg": p.axis_tolerance_deg, "speed_mm_s": p.speed_mm_s, "cutoff_mm": CUTOFF_M / MM,
                  "speed_tolerance_pct": wc.cell.motion.speed_tolerance_pct},
-        training=training(run, metrics), programs=program_exports(run), siblings=sibling_runs(run, cell, metrics),
+        training=training(run, metrics), programs=runfolder.program_entries(run), siblings=sibling_runs(run, cell, metrics),
         policy_inputs=(meta or {}).get("inputs"))

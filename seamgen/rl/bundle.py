@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from seamgen.errors import PolicyError
-from seamgen.io import atomic_write_json, staged_dir, sha256_file
+from seamgen.files import atomic_write_json, staged_dir, sha256_file
 
 BUNDLE_FORMAT = 1
 MODEL = "model.zip"

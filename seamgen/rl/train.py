@@ -21,7 +21,7 @@ from typing import Callable, Optional
 import numpy as np
 
 from seamgen.errors import PolicyError
-from seamgen.io import atomic_write_json, staged_dir
+from seamgen.files import atomic_write_json, staged_dir
 from seamgen.rl.config import TrainConfig
 from seamgen.rl.env import SeamEnv, start_configs
 from seamgen.rl.rollout import quick_eval, sb3_policy
@@ -297,7 +297,7 @@ def learn(wc, cfg: TrainConfig, ckpt_dir: Path, load=None, init_from=None, resum
     folders. The caller writes the run folder (with bundle_dir as policy/) and may then
     remove ckpt_dir."""
     from seamgen.plan.common import check_reachable
-    from seamgen.plan.run import make_scene, trajectory_arrays
+    from seamgen.plan.stage import make_scene, trajectory_arrays
     from seamgen.rl.bundle import check_inputs, check_spaces, load_bundle, load_policy, make_meta, save_bundle
     from seamgen.rl.rollout import rollout
 

@@ -75,7 +75,7 @@ def write_dh_urdf(robot) -> Path:
     digest = hashlib.sha256(text.encode()).hexdigest()[:16]
     out = Path(tempfile.gettempdir()) / "seamgen-urdf" / f"{robot.name}-{digest}.urdf"
     if not out.is_file():
-        from seamgen.io import atomic_write_text
+        from seamgen.files import atomic_write_text
 
         atomic_write_text(out, text)
     return out

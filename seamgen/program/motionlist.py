@@ -15,7 +15,7 @@ import numpy as np
 from seamgen.errors import RunFolderError
 from seamgen.geometry.rotations import invert
 from seamgen.motion.timing import Limits
-from seamgen.motion.trajectory import Trajectory, load_trajectory
+from seamgen.motion.trajectory import Trajectory
 from seamgen.program.config import Configurations, kuka_status_turn  # noqa: F401 (kuka_status_turn re-exported)
 from seamgen.program.reduce import blend_distance, reduce_poses
 from seamgen.units import DEG, MM
@@ -176,12 +176,11 @@ def _rest_points(traj: Trajectory, idx: np.ndarray) -> list[int]:
 def build_motion_list(run: str | Path, tol_pos_mm: float = TOL_POS_MM, tol_ang_deg: float = TOL_ANG_DEG):
     """The motion list of a checked run folder (RUN/trajectory.npz from `seamgen check`).
     Returns (MotionList, Trajectory, Workcell)."""
-    from seamgen.check.run import load_run_cell
-    from seamgen.run import resolve_run
+    from seamgen import runfolder
 
-    run = resolve_run(run)
-    wc = load_run_cell(run)
-    traj = load_trajectory(run)
+    run = runfolder.resolve_run(run)
+    wc = runfolder.load_workcell(run)
+    traj = runfolder.load_trajectory(run)
     if tol_pos_mm <= 0 or tol_ang_deg <= 0:
         raise RunFolderError("the export tolerances must be > 0", "--tol-mm/--tol-deg")
     chain = wc.chain

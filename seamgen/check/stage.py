@@ -37,12 +37,9 @@ from pathlib import Path
 
 import fcl
 import numpy as np
-import yaml
 
-from seamgen.errors import RunFolderError
 from seamgen.geometry.rotations import angle_between
-from seamgen.io import atomic_write_bytes, atomic_write_json, sha256_file
-from seamgen.motion.program import build_program
+from seamgen.motion.assembly import build_program
 from seamgen.motion.timing import Limits, time_program
 from seamgen.motion.trajectory import Trajectory
 from seamgen.plan.evaluate import stats
@@ -57,7 +54,6 @@ MAX_SUBDIVISIONS = 24  # levels of bisection inside one interpolation cycle
 LIMIT_RTOL = 1e-6  # relative slack on the joint limits (floating point)
 PTP_MARGIN_M = 0.005  # PTP planning keeps this much more than clearance_mm, checked every 2x this of motion
 MAX_REPORTED = 50  # failures written to metrics.json (the count is complete)
-PATH_KEYS = ("s", "q", "leg", "leg_ids", "tcp", "ref", "gun", "kind", "tracking_mm", "clearance_mm")
 
 
 # -- results ------------------------------------------------------------------------------
@@ -597,64 +593,17 @@ def check_trajectory(wc, traj: Trajectory, limits: Limits, timing: dict, scene) 
     return CheckResult(traj, m, gates, tuple(failures))
 
 
-# -- run folder ---------------------------------------------------------------------------
-def load_run_cell(run: Path):
-    """The workcell of a run from RUN/cell.yaml, after checking that the body mesh and seam
-    files still have the hashes recorded when the run was made."""
-    from seamgen.workcell import load_workcell
-
-    path = run / "cell.yaml"
-    if not path.is_file():
-        raise RunFolderError("the run folder has no cell.yaml", run)
-    text = path.read_text(encoding="utf-8", errors="replace")
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as e:
-        raise RunFolderError(f"cell.yaml is not valid YAML ({getattr(e, 'problem', e)})", path) from None
-    if not isinstance(data, dict):
-        raise RunFolderError("cell.yaml is not a mapping", path)
-    files = [(data.get("body") or {}).get("mesh"), (data.get("body") or {}).get("sha256")]
-    checks = [tuple(files)] + [(s.get("file"), s.get("sha256")) for s in data.get("seams") or [] if isinstance(s, dict)]
-    for f, h in checks:
-        if f and h and Path(f).is_file() and sha256_file(f) != h:
-            raise RunFolderError(f"{f} changed since the run was made (sha256 differs from cell.yaml): "
-                                 "plan the run again", path)
-    return load_workcell(None, None, path)
-
-
-def untimed_path(npz) -> dict:
-    """The untimed joint path of a run: `path_*` arrays once `check` has rewritten the file,
-    the plan's own arrays before."""
-    if "path_q" in npz:
-        return {k: npz[f"path_{k}"] for k in PATH_KEYS if f"path_{k}" in npz}
-    return {k: npz[k] for k in PATH_KEYS if k in npz}
-
-
 def check_run(run: str | Path | None = None, write: bool = True) -> tuple[CheckResult, Path]:
     """Time and check a run folder; rewrite RUN/trajectory.npz (timed, with the untimed path
     as path_*) and update RUN/metrics.json. Returns (result, run path)."""
-    import json
-
+    from seamgen import runfolder
     from seamgen.collision.scene import CollisionScene
-    from seamgen.run import FORMAT_VERSION, npz_bytes, resolve_run
 
     t_start = time.perf_counter()
-    run = resolve_run(run)
-    wc = load_run_cell(run)
-    tpath, mpath = run / "trajectory.npz", run / "metrics.json"
-    if not tpath.is_file():
-        raise RunFolderError("the run folder has no trajectory.npz (run `seamgen plan` first)", run)
-    try:
-        with np.load(tpath, allow_pickle=False) as npz:
-            path = untimed_path(npz)
-    except (OSError, ValueError) as e:
-        raise RunFolderError(f"cannot read trajectory.npz ({e})", tpath) from None
-    metrics = {}
-    if mpath.is_file():
-        try:
-            metrics = json.loads(mpath.read_text())
-        except ValueError:
-            raise RunFolderError("metrics.json is not valid JSON", mpath) from None
+    run = runfolder.resolve_run(run)
+    wc = runfolder.load_workcell(run)
+    path = runfolder.read_untimed_path(run)
+    metrics = runfolder.read_metrics(run, required=False)
     t0 = time.perf_counter()
     scene = CollisionScene(wc.chain, wc.body, wc.cell.tool, cutoff=CUTOFF_M)
     t_scene = time.perf_counter() - t0
@@ -670,11 +619,7 @@ def check_run(run: str | Path | None = None, write: bool = True) -> tuple[CheckR
     m["check"]["wall_s"] = {"scene": round(t_scene, 4), "program": round(t_program, 4), "timing": round(t_timing, 4),
                             "check": result.metrics["check_s"], "total": round(time.perf_counter() - t_start, 4)}
     if write:
-        arrays = traj.to_arrays()
-        arrays.update({f"path_{k}": v for k, v in path.items()})
-        atomic_write_bytes(tpath, npz_bytes(arrays))
-        m.pop("format_version", None)
-        atomic_write_json(mpath, {"format_version": FORMAT_VERSION, **m})
+        runfolder.write_checked(run, traj.to_arrays(), path, m)
     return CheckResult(result.trajectory, m, result.gates, result.failures), run
 
 

@@ -44,7 +44,6 @@ worst sample of that violation."""
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 import time
 from dataclasses import dataclass, field
@@ -52,9 +51,10 @@ from pathlib import Path
 
 import numpy as np
 
-from seamgen.errors import InputFileError, ProgramError, RunFolderError, SeamgenError
+from seamgen import runfolder
+from seamgen.errors import InputFileError, ProgramError, SeamgenError
 from seamgen.geometry.rotations import angle_between, axis_angle_matrix, invert, rotation_log, slerp
-from seamgen.motion.trajectory import Trajectory, load_trajectory
+from seamgen.motion.trajectory import Trajectory
 from seamgen.program.image import ProgramImage, Step
 from seamgen.units import DEG, MM
 
@@ -152,15 +152,12 @@ class VerifyResult:
 
 # -- reading ------------------------------------------------------------------------------
 def _format_of_folder(folder: Path) -> str:
-    ej = folder / "export.json"
-    if ej.is_file():
-        try:
-            fmt = json.loads(ej.read_text(encoding="utf-8")).get("format")
-        except (ValueError, AttributeError, OSError):
-            raise InputFileError("export.json is not valid JSON", ej) from None
+    export = runfolder.read_export(folder)
+    if export is not None:
+        fmt = export.get("format")
         if fmt in SUFFIXES:
             return fmt
-        raise InputFileError(f"export.json names an unknown format {fmt!r}", ej)
+        raise InputFileError(f"{runfolder.EXPORT} names an unknown format {fmt!r}", folder / runfolder.EXPORT)
     found = [f for f, suf in SUFFIXES.items() if any(p.suffix.lower() in suf for p in folder.iterdir() if p.is_file())]
     if len(found) == 1:
         return found[0]
@@ -234,36 +231,10 @@ def read_program(path: str | Path) -> tuple[str, dict[str, str], ProgramImage]:
     return fmt, files, image
 
 
-def program_run(folder: Path, run: str | Path | None) -> Path:
-    """The run a program is verified against: --run; else export.json's "run" beside the
-    program; else the run the folder lies in (RUN/programs/<fmt>); else seamgen-runs/latest."""
-    from seamgen.run import resolve_run
-
-    if run is not None:
-        return resolve_run(run)
-    ej = folder / "export.json"
-    named = None
-    if ej.is_file():
-        try:
-            named = json.loads(ej.read_text(encoding="utf-8")).get("run")
-        except (ValueError, AttributeError, OSError):
-            named = None
-        if named:
-            for cand in (Path(named), folder / named):
-                if cand.is_dir():
-                    return cand
-    up = folder.parent.parent
-    if folder.parent.name == "programs" and (up / "cell.yaml").is_file():
-        return up
-    if named:
-        raise RunFolderError(f"export.json names the run {named}, which does not exist here: pass --run RUN", ej)
-    return resolve_run(None)
-
-
 # -- kinematics helpers -------------------------------------------------------------------
 def program_chain(wc, tool: np.ndarray):
     """The robot of the cell with the program's TCP (tool in the controller's flange frame,
-    seamgen.program.motion.controller_tool convention)."""
+    seamgen.program.motionlist.controller_tool convention)."""
     from seamgen.robots.kinematics import Chain
 
     tip = wc.chain.robot.tip
@@ -817,11 +788,11 @@ def verify_image(image: ProgramImage, wc, reference: Trajectory, scene=None,
     """Interpret, check and compare a ProgramImage against the checked trajectory of its
     run (files: the program text, to name the line of a tool mismatch). Returns
     (interpretation, metrics, gates, violations in printing order)."""
-    from seamgen.check.run import CUTOFF_M, LIMIT_RTOL, _spans, check_collisions, check_samples
+    from seamgen.check.stage import CUTOFF_M, LIMIT_RTOL, _spans, check_collisions, check_samples
     from seamgen.collision.scene import CollisionScene
     from seamgen.motion.timing import Limits
     from seamgen.plan.evaluate import stats
-    from seamgen.program.motion import controller_tool
+    from seamgen.program.motionlist import controller_tool
 
     proc, mot = wc.cell.process, wc.cell.motion
     viol: list[Violation] = []
@@ -1003,23 +974,17 @@ def verify_image(image: ProgramImage, wc, reference: Trajectory, scene=None,
 
 def verify_program(path: str | Path, run: str | Path | None = None, write: bool = True) -> VerifyResult:
     """Read, interpret, check and compare a program; write PROGRAM_FOLDER/verify.json."""
-    from seamgen.check.run import load_run_cell
-    from seamgen.io import atomic_write_json, sha256_file
-    from seamgen.program import check_failed_gates
-
     t0 = time.perf_counter()
     fmt, folder, files, image = _read(path)
-    run_dir = program_run(folder, run)
-    reference = load_trajectory(run_dir)
-    wc = load_run_cell(run_dir)
+    run_dir = runfolder.program_run(folder, run)
+    reference = runfolder.load_trajectory(run_dir)
+    wc = runfolder.load_workcell(run_dir)
     interp, metrics, gates, viol = verify_image(image, wc, reference, files=files)
     wall = time.perf_counter() - t0
     report = {
         "format": fmt,
         "program": {name: _sha256_text(text) for name, text in sorted(files.items())},
-        "reference": {"trajectory_sha256": sha256_file(run_dir / "trajectory.npz"),
-                      "cell_sha256": sha256_file(run_dir / "cell.yaml"),
-                      "check_failed_gates": check_failed_gates(run_dir)},
+        "reference": {**runfolder.input_hashes(run_dir), "check_failed_gates": runfolder.failed_gates(run_dir)},
         "ok": all(gates.values()),
         "gates": gates,
         "metrics": metrics,
@@ -1031,7 +996,7 @@ def verify_program(path: str | Path, run: str | Path | None = None, write: bool 
                            "not_checked": ["joint acceleration", "joint jerk"]},
     }
     if write:
-        atomic_write_json(folder / "verify.json", report)
+        runfolder.write_verify(folder, report)
     return VerifyResult(fmt, folder, run_dir, image, interp, metrics, gates, tuple(viol), wall, report)
 
 

@@ -1,4 +1,5 @@
-"""Atomic file output and input hashing."""
+"""Atomic file output and input hashing (the only writer of files on disk: every output goes
+through a temporary name and a rename)."""
 
 from __future__ import annotations
 
@@ -66,3 +67,14 @@ def staged_dir(final: str | Path) -> Iterator[Path]:
     os.replace(tmp, final)
     if old is not None:
         shutil.rmtree(old, ignore_errors=True)
+
+
+def npz_bytes(arrays: dict) -> bytes:
+    """A compressed .npz of named arrays, in memory (written with atomic_write_bytes)."""
+    import io
+
+    import numpy as np
+
+    buf = io.BytesIO()
+    np.savez_compressed(buf, **arrays)
+    return buf.getvalue()
