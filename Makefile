@@ -55,7 +55,7 @@ browser:
 	else echo "chromium/chromedriver missing: the report's browser test will be skipped"; fi
 
 cells: $(STAMP)
-	for c in cells/*/make_cell.py; do $(BIN)/python $$c; done
+	for c in tools/cells/make_*.py; do $(BIN)/python $$c; done
 
 clean:
 	rm -rf $(RUNS) .pytest_cache

@@ -4,7 +4,6 @@ write byte-identical body.stl and seam.csv."""
 from __future__ import annotations
 
 import hashlib
-import shutil
 import subprocess
 import sys
 
@@ -15,12 +14,11 @@ from conftest import ROOT
 
 @pytest.mark.parametrize("cell", ["door_inner", "wheel_arch", "roof_ditch"])
 def test_generator_reproduces_the_committed_files(cell, tmp_path):
-    (tmp_path / "cells" / cell).mkdir(parents=True)
-    shutil.copy(ROOT / "cells" / "sheetmetal.py", tmp_path / "cells")
-    shutil.copy(ROOT / "cells" / cell / "make_cell.py", tmp_path / "cells" / cell)
-    subprocess.run([sys.executable, str(tmp_path / "cells" / cell / "make_cell.py")], check=True,
+    out = tmp_path / cell
+    out.mkdir()
+    subprocess.run([sys.executable, str(ROOT / "tools" / "cells" / f"make_{cell}.py"), str(out)], check=True,
                    capture_output=True, timeout=120)
     for name in ("body.stl", "seam.csv"):
-        new = hashlib.sha256((tmp_path / "cells" / cell / name).read_bytes()).hexdigest()
+        new = hashlib.sha256((out / name).read_bytes()).hexdigest()
         old = hashlib.sha256((ROOT / "cells" / cell / name).read_bytes()).hexdigest()
         assert new == old, f"{cell}/{name} differs from its generator's output"

@@ -1,11 +1,11 @@
 """Quick matplotlib (Agg) preview of a cell: body mesh + seam (+ optional robot lines).
 
-    python cells/render.py                      # renders all cells/<name>/preview.png
-    python cells/render.py door_inner           # one cell
+    python tools/cells/render_previews.py                      # renders all cells/<name>/preview.png
+    python tools/cells/render_previews.py door_inner           # one cell
 
 API: render_cell(body_stl, seam_csv, out_png, body_xyz_mm=(0, 0, 0), extra_segments=None)
      render_scene(out_png, layers, lines, markers, ...), layers from mesh_layer(mesh, view):
-     the general scene (cells/render_cells.py draws robot + tool + body in the world with it)
+     the general scene (tools/cells/render_cells.py draws robot + tool + body in the world with it)
 """
 from __future__ import annotations
 
@@ -21,7 +21,7 @@ import numpy as np  # noqa: E402
 import trimesh  # noqa: E402
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection  # noqa: E402
 
-HERE = os.path.dirname(os.path.abspath(__file__))
+HERE = os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))), "cells")
 
 # per-cell default view (elev, azim) used by the command line entry point
 VIEWS = {"door_inner": (38, -62), "wheel_arch": (-18, 65), "roof_ditch": (22, -28)}

@@ -17,7 +17,7 @@ Seam: on the panel flange top surface, 1 mm in from the hem step wall
 (13 mm from the panel edge), bottom edge -> R67 arc -> rear edge, ~1200 mm.
 No normals in the CSV (the tool has to estimate them from the mesh).
 
-Run:  python cells/door_inner/make_cell.py
+Run:  python tools/cells/make_door_inner.py [OUT_DIR]   (default: cells/door_inner)
 """
 import math
 import os
@@ -26,9 +26,12 @@ import sys
 import numpy as np
 import trimesh
 
-HERE = os.path.dirname(os.path.abspath(__file__))
-sys.path.insert(0, os.path.dirname(HERE))
+TOOLS = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, TOOLS)
 import sheetmetal as sm  # noqa: E402
+
+# the folder written: the first argument, else cells/<name> of the repository
+HERE = sys.argv[1] if len(sys.argv) > 1 else os.path.join(os.path.dirname(os.path.dirname(TOOLS)), "cells", "door_inner")
 
 # ---------------------------------------------------------------- parameters
 W, H, RC = 1000.0, 700.0, 80.0      # planform, corner radius

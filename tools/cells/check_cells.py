@@ -1,6 +1,6 @@
 """Independent check of the generated example cells (reads the files back).
 
-    python cells/check_cells.py
+    python tools/cells/check_cells.py
 
 For every cells/<name>/ with body.stl + seam.csv: mesh loads, watertight,
 winding consistent, every shell has volume > 0, <= 60k triangles, seam points
@@ -14,9 +14,10 @@ import sys
 import numpy as np
 import trimesh
 
-HERE = os.path.dirname(os.path.abspath(__file__))
-sys.path.insert(0, HERE)
-import render  # noqa: E402
+TOOLS = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, TOOLS)
+HERE = os.path.join(os.path.dirname(os.path.dirname(TOOLS)), "cells")  # the example cells
+import render_previews as render  # noqa: E402
 import sheetmetal as sm  # noqa: E402
 
 

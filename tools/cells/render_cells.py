@@ -1,15 +1,15 @@
 """Plan every example cell with the `search` planner and draw it in the world frame (mm).
 
-    python cells/render_cells.py                     # every cells/<name>/ with a cell.yaml
-    python cells/render_cells.py wheel_arch          # one cell
-    python cells/render_cells.py --cache /tmp/rc     # reuse / keep planned paths there
+    python tools/cells/render_cells.py                     # every cells/<name>/ with a cell.yaml
+    python tools/cells/render_cells.py wheel_arch          # one cell
+    python tools/cells/render_cells.py --cache /tmp/rc     # reuse / keep planned paths there
 
 Writes docs/img/<name>.png and docs/img/<name>.json (the planner's metrics dict, as
 `seamgen plan` reports it). Left: the body, the seam (red, green dot = start), the planned
 TCP and flange paths, the robot's collision link meshes + gun + nozzle at the middle seam
 sample (pale: at the first sample) and a riser under a robot whose base is above the floor.
 Right: a section across the seam at the middle sample (body cut to a thin slab) with the
-tool, and a scale bar. The drawing uses cells/render.py (mesh_layer, clip_box, render_scene).
+tool, and a scale bar. The drawing uses tools/cells/render_previews.py (mesh_layer, clip_box, render_scene).
 Each cell plans for 10-30 s (search); drawing takes a few seconds.
 """
 from __future__ import annotations
@@ -21,10 +21,11 @@ import sys
 
 import numpy as np
 
-HERE = os.path.dirname(os.path.abspath(__file__))
-ROOT = os.path.dirname(HERE)
-sys.path.insert(0, HERE)
-import render  # noqa: E402
+TOOLS = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.dirname(os.path.dirname(TOOLS))
+HERE = os.path.join(ROOT, "cells")  # the example cells
+sys.path.insert(0, TOOLS)
+import render_previews as render  # noqa: E402
 
 from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.patches import Patch  # noqa: E402

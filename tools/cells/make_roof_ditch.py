@@ -17,7 +17,7 @@ Cross-section (one 0.8 mm sheet, top face = visible face, material below):
 Seam: ditch bottom centreline (x = 0 on the top face), 1700 mm, normals =
 surface normal of the ditch bottom (+z tilted along the arc).
 
-Run:  python cells/roof_ditch/make_cell.py
+Run:  python tools/cells/make_roof_ditch.py [OUT_DIR]   (default: cells/roof_ditch)
 """
 import math
 import os
@@ -26,9 +26,12 @@ import sys
 import numpy as np
 import trimesh
 
-HERE = os.path.dirname(os.path.abspath(__file__))
-sys.path.insert(0, os.path.dirname(HERE))
+TOOLS = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, TOOLS)
 import sheetmetal as sm  # noqa: E402
+
+# the folder written: the first argument, else cells/<name> of the repository
+HERE = sys.argv[1] if len(sys.argv) > 1 else os.path.join(os.path.dirname(os.path.dirname(TOOLS)), "cells", "roof_ditch")
 
 T = 0.8
 R_LONG = 6000.0          # longitudinal arc radius of the ditch bottom

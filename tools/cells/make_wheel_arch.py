@@ -21,7 +21,7 @@ Seam: inside corner tub / inner panel, on the tub surface r = 379.2 at y = 2.0,
 theta 25..155 deg (~860 mm).  CSV normals = normalised bisector of the tub
 normal (toward the arch centre) and the inner panel normal (+y).
 
-Run:  python cells/wheel_arch/make_cell.py
+Run:  python tools/cells/make_wheel_arch.py [OUT_DIR]   (default: cells/wheel_arch)
 """
 import math
 import os
@@ -30,9 +30,12 @@ import sys
 import numpy as np
 import trimesh
 
-HERE = os.path.dirname(os.path.abspath(__file__))
-sys.path.insert(0, os.path.dirname(HERE))
+TOOLS = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, TOOLS)
 import sheetmetal as sm  # noqa: E402
+
+# the folder written: the first argument, else cells/<name> of the repository
+HERE = sys.argv[1] if len(sys.argv) > 1 else os.path.join(os.path.dirname(os.path.dirname(TOOLS)), "cells", "wheel_arch")
 
 T = 0.8
 R_TUB = 379.2                # wheel-side (exposed) face of the tub
