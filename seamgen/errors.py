@@ -54,3 +54,9 @@ class PolicyError(SeamgenError):
 
 class ProgramError(InputFileError):
     """A robot program cannot be read back: `where` is FILE:LINE of the offending line."""
+
+
+class PlacementError(SeamgenError):
+    """No placement of the body lets the robot reach every seam sample (a quality gate: exit 1)."""
+
+    exit_code = 1

@@ -135,7 +135,7 @@ def load_workcell(run: Path):
         if f and h and Path(f).is_file() and sha256_file(f) != h:
             raise RunFolderError(f"{f} changed since the run was made (sha256 differs from {CELL}): "
                                  "plan the run again", path)
-    return load(None, None, path)
+    return load(None, None, path, validate_home=False)  # the home was checked when the run was made
 
 
 def read_metrics(run: Path, required: bool = True) -> dict:

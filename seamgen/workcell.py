@@ -1,9 +1,11 @@
 """Resolve a cell into everything the planners need: robot chain, body in the world,
-seam legs with reference frames, home pose. The default-placement rule lives here."""
+seam legs with reference frames, home pose. Without a cell file the body is placed by
+seamgen.place (docs/placement.md); without a home pose one is chosen clear of the body; a
+given home that is not clear is refused here, before any planning."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -28,26 +30,7 @@ class Workcell:
     body: trimesh.Trimesh  # world frame, metres
     legs: tuple[SeamLeg, ...]
     home: np.ndarray  # rad
-
-
-def robot_reach(chain: Chain) -> tuple[float, float]:
-    """(horizontal reach of the stretched arm from the A1 axis, height of the A2 axis)."""
-    q = np.clip(np.zeros(chain.n), chain.lower, chain.upper)
-    local = Chain(chain.robot)
-    _, origins = local.joint_axes(q)
-    flange = local.flange(q)[:3, 3]
-    return float(np.hypot(flange[0], flange[1])), float(origins[1, 2])
-
-
-def default_body_pose(chain: Chain, seam_points_body: np.ndarray) -> tuple[float, float, float]:
-    """The placement rule without a cell file: the body keeps its orientation and is shifted
-    so that the centre of the seams' bounding box lies 0.6 x reach in front of the robot
-    (world +x), on its centre line (y = 0), at the height of the shoulder (A2) axis.
-    Returns body xyz in mm."""
-    reach, shoulder = robot_reach(chain)
-    centre = (seam_points_body.min(0) + seam_points_body.max(0)) / 2
-    target = chain.base[:3, :3] @ np.array([0.6 * reach, 0.0, shoulder]) + chain.base[:3, 3]
-    return tuple(float(v) for v in (target - centre) / MM)
+    setup: dict = field(default_factory=dict)  # what seamgen chose or repaired: placement, home, mesh notes
 
 
 def default_home(robot_name: str, chain: Chain) -> np.ndarray:
@@ -56,8 +39,10 @@ def default_home(robot_name: str, chain: Chain) -> np.ndarray:
 
 
 def load_workcell(body: str | Path | None, seam: str | Path | None, cell_path: str | Path | None = None,
-                  robot: str | None = None) -> Workcell:
-    """Command-line inputs win over the cell file: BODY replaces body.mesh, SEAM replaces seams."""
+                  robot: str | None = None, constraints=None, validate_home: bool = True) -> Workcell:
+    """Command-line inputs win over the cell file: BODY replaces body.mesh, SEAM replaces seams.
+    Without a cell file the body is placed (constraints: a seamgen.place.Constraints);
+    validate_home=False skips the home check (a run folder's cell was checked when made)."""
     if cell_path is not None:
         cell = load_cell(cell_path)
     else:
@@ -74,26 +59,84 @@ def load_workcell(body: str | Path | None, seam: str | Path | None, cell_path: s
     cell = cell.model_copy(update=updates)
     model = load_robot(cell.robot, base_dir=cell.source.parent if cell.source else Path.cwd())
     chain = Chain(model, cell.base.matrix(), cell.tool.tcp_matrix())
+    units = cell.body.units if cell_path is not None else guess_units(cell.body.mesh, cell.seams)
+    if units != cell.body.units:
+        cell = cell.model_copy(update={"body": cell.body.model_copy(update={"units": units})})
     mesh_body = load_mesh(cell.body.mesh, cell.body.units)
+    setup: dict = {}
+    if mesh_body.metadata.get("repairs"):
+        setup["mesh"] = list(mesh_body.metadata["repairs"])
+    if cell_path is None and units == "m":
+        setup.setdefault("mesh", []).append("the mesh is in metres (its size against the seams in mm)")
     seams = [s for ref in cell.seams for s in load_seams(ref.file)]
     if len({s.id for s in seams}) != len(seams):
         raise CellError("two seams share one id; give each seam file distinct ids in its 'seam' column", "seams")
     body_update = {"sha256": sha256_file(cell.body.mesh)}
     if cell_path is None:
-        body_update["xyz_mm"] = default_body_pose(chain, np.vstack([s.points for s in seams]))
+        from seamgen.place.search import Constraints
+        from seamgen.place.setup import place_body
+
+        placed = place_body(chain, mesh_body, seams, cell, constraints or Constraints()).placement
+        body_update["xyz_mm"], body_update["rpy_deg"] = placed.xyz_mm, placed.rpy_deg
+        setup["placement"] = {"score": round(placed.score, 4), "reachable": round(placed.reach.share, 4),
+                              "binds": placed.binds, "side": placed.side, "wall_s": round(placed.wall_s, 2)}
     cell = cell.model_copy(update={
         "body": cell.body.model_copy(update=body_update),
         "seams": [r.model_copy(update={"file": r.file.resolve(), "sha256": sha256_file(r.file)}) for r in cell.seams],
     })
-    home = cell.home_rad if cell.home_deg is not None else default_home(str(cell.robot), chain)
+    given_home = cell.home_deg is not None
+    home = cell.home_rad if given_home else default_home(str(cell.robot), chain)
     if len(home) != chain.n:
         raise CellError(f"home_deg needs {chain.n} values, has {len(home)}", "home_deg")
-    cell = cell.model_copy(update={"home_deg": [float(v) for v in np.round(home / DEG, 6)]})
     world_T_body = cell.body.matrix()
     mesh_world = mesh_body.copy()
     mesh_world.apply_transform(world_T_body)
     legs = tuple(leg for s in seams for leg in build_legs(s, mesh_world, world_T_body, cell.process))
-    return Workcell(cell, model, chain, mesh_world, legs, home)
+    if not given_home or validate_home:
+        home = settle_home(cell, chain, mesh_world, legs, home, given_home, setup)
+    cell = cell.model_copy(update={"home_deg": [float(v) for v in np.round(home / DEG, 6)]})
+    return Workcell(cell, model, chain, mesh_world, legs, home, setup)
+
+
+def settle_home(cell: Cell, chain: Chain, mesh_world, legs, home: np.ndarray, given: bool, setup: dict) -> np.ndarray:
+    """A given home is checked (CellError at its line when any part is within clearance of
+    the body); a missing one is chosen clear of it near the first seam."""
+    from seamgen.cell.load import field_line
+    from seamgen.collision.scene import CollisionScene
+    from seamgen.place.home import choose_home, home_problem
+
+    scene = CollisionScene(chain, mesh_world, cell.tool)
+    clearance = cell.process.clearance_mm * MM
+    if given:
+        problem = home_problem(scene, home, clearance)
+        if problem:
+            line = field_line(cell.source, "home_deg") if cell.source else None
+            where = f"{cell.source}:{line}" if line else (str(cell.source) if cell.source else "home_deg")
+            raise CellError(f"home_deg: {problem}", where)
+        return home
+    q, how = choose_home(chain, scene, legs[0].frames[0], home, clearance)
+    setup["home"] = how
+    return q
+
+
+def guess_units(mesh_path: Path, seam_refs) -> str:
+    """'mm' unless the mesh read in mm is too small to be a body while, read in metres, its
+    bounding box holds the seam points (given in mm): then 'm'."""
+    from seamgen.cell.load import BODY_MIN_EXTENT_M
+    from seamgen.geometry.meshfile import read_mesh
+
+    try:
+        mesh = read_mesh(mesh_path)
+    except Exception:  # noqa: BLE001 - load_mesh names the fault when it reads the file properly
+        return "mm"
+    extent = float(np.max(mesh.extents))
+    if extent * MM >= BODY_MIN_EXTENT_M:
+        return "mm"
+    lo, hi = mesh.bounds
+    pts = np.vstack([s.points for ref in seam_refs for s in load_seams(ref.file)])  # m, from mm
+    pad = 0.05 * extent
+    inside = np.all((pts >= lo - pad) & (pts <= hi + pad), axis=1).mean()
+    return "m" if inside > 0.9 else "mm"
 
 
 def cell_to_yaml_dict(cell: Cell) -> dict:

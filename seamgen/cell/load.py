@@ -17,7 +17,7 @@ from pydantic import ValidationError
 
 from seamgen.cell.models import Cell
 from seamgen.errors import CellError, MeshError, SeamError
-from seamgen.geometry.meshfile import read_mesh
+from seamgen.geometry.meshfile import read_mesh, repair_mesh
 from seamgen.units import MM
 
 MESH_SUFFIXES = (".stl", ".obj", ".ply")
@@ -80,6 +80,15 @@ def cell_from_dict(data: dict, where: str, base: Path, root_node=None) -> Cell:
         raise CellError(f"{field}: {msg}", f"{where}:{line}" if line else where) from None
 
 
+def field_line(path: str | Path, *loc) -> int | None:
+    """Line (1-based) of a field in a cell file, e.g. field_line(path, "home_deg"); None if
+    the file or the field is not there."""
+    try:
+        return _yaml_line(yaml.compose(Path(path).read_text(encoding="utf-8", errors="replace")), loc)
+    except (OSError, yaml.YAMLError):
+        return None
+
+
 def load_cell(path: str | Path) -> Cell:
     path = Path(path)
     if not path.is_file():
@@ -110,6 +119,7 @@ def load_mesh(path: str | Path, units: str = "mm") -> trimesh.Trimesh:
     if not np.all(np.isfinite(mesh.vertices)):
         raise MeshError("mesh has NaN or infinite vertex coordinates", path)
     mesh = mesh.copy()
+    mesh.metadata["repairs"] = repair_mesh(mesh)
     if units == "mm":
         mesh.apply_scale(MM)
     extent = float(np.max(mesh.extents))

@@ -6,6 +6,7 @@ from __future__ import annotations
 import codecs
 from pathlib import Path
 
+import numpy as np
 import trimesh
 
 from seamgen.errors import MeshError
@@ -81,3 +82,31 @@ def read_mesh(path: str | Path) -> trimesh.Trimesh:
     if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
         raise MeshError("file holds no triangles", path)
     return mesh
+
+
+def repair_mesh(mesh: trimesh.Trimesh) -> list[str]:
+    """Repair in place what real body meshes carry and the planners cannot use: degenerate
+    (zero-area) and duplicate faces are removed, an inconsistent winding is made consistent
+    (so smoothed normals do not cancel). Edges shared by more than two faces (bow ties,
+    T-joints) are tolerated and counted. Returns one note per change; none for a clean mesh,
+    which is left exactly as it was."""
+    notes = []
+    keep = mesh.nondegenerate_faces()
+    if not keep.all():
+        mesh.update_faces(keep)
+        notes.append(f"{int((~keep).sum())} degenerate faces removed")
+    keep = mesh.unique_faces()
+    if not keep.all():
+        mesh.update_faces(keep)
+        notes.append(f"{int((~keep).sum())} duplicate faces removed")
+    if len(notes):
+        mesh.remove_unreferenced_vertices()
+    if not mesh.is_winding_consistent:
+        trimesh.repair.fix_winding(mesh)
+        notes.append("inconsistent face winding made consistent")
+    edges = mesh.edges_sorted
+    _, counts = np.unique(edges, axis=0, return_counts=True) if len(edges) else (None, np.zeros(0, int))
+    over = int((counts > 2).sum())
+    if over:
+        notes.append(f"{over} non-manifold edges (more than two faces) tolerated")
+    return notes
