@@ -38,48 +38,56 @@ def default_home(robot_name: str, chain: Chain) -> np.ndarray:
     return np.clip(np.asarray(deg, float) * DEG, chain.lower, chain.upper)
 
 
-def load_workcell(body: str | Path | None, seam: str | Path | None, cell_path: str | Path | None = None,
+def load_workcell(body: str | Path | None, seam, cell_path: str | Path | None = None,
                   robot: str | None = None, constraints=None, validate_home: bool = True) -> Workcell:
-    """Command-line inputs win over the cell file: BODY replaces body.mesh, SEAM replaces seams.
-    Without a cell file the body is placed (constraints: a seamgen.place.Constraints);
-    validate_home=False skips the home check (a run folder's cell was checked when made)."""
+    """Command-line inputs win over the cell file: BODY replaces body.mesh, SEAM (a path or a
+    list of paths) replaces seams. Without a cell file the body is placed (constraints: a
+    seamgen.place.Constraints); validate_home=False skips the home check (a run folder's
+    cell was checked when made)."""
+    seams = [seam] if isinstance(seam, (str, Path)) else list(seam or [])
     if cell_path is not None:
         cell = load_cell(cell_path)
     else:
-        if body is None or seam is None:
+        if body is None or not seams:
             raise CellError("give BODY and SEAM, or a --cell file that names them")
-        cell = Cell(body=Body(mesh=Path(body).resolve()), seams=[SeamRef(file=Path(seam).resolve())])
+        cell = Cell(body=Body(mesh=Path(body).resolve()), seams=[SeamRef(file=Path(f).resolve()) for f in seams])
     updates = {}
     if body is not None:
         updates["body"] = cell.body.model_copy(update={"mesh": Path(body).resolve()})
-    if seam is not None:
-        updates["seams"] = [SeamRef(file=Path(seam).resolve())]
+    if seams:
+        updates["seams"] = [SeamRef(file=Path(f).resolve()) for f in seams]
     if robot is not None:
         updates["robot"] = robot
-    cell = cell.model_copy(update=updates)
+    return resolve_workcell(cell.model_copy(update=updates), place=cell_path is None, constraints=constraints,
+                            validate_home=validate_home)
+
+
+def resolve_workcell(cell: Cell, place: bool = False, constraints=None, validate_home: bool = True) -> Workcell:
+    """A cell made into a Workcell. place: choose the body pose (and guess the mesh units)
+    instead of taking the cell's; a cell without home_deg gets a chosen home."""
     model = load_robot(cell.robot, base_dir=cell.source.parent if cell.source else Path.cwd())
     chain = Chain(model, cell.base.matrix(), cell.tool.tcp_matrix())
-    units = cell.body.units if cell_path is not None else guess_units(cell.body.mesh, cell.seams)
-    if units != cell.body.units:
-        cell = cell.model_copy(update={"body": cell.body.model_copy(update={"units": units})})
-    mesh_body = load_mesh(cell.body.mesh, cell.body.units)
     setup: dict = {}
+    if place:
+        units = guess_units(cell.body.mesh, cell.seams)
+        if units != cell.body.units:
+            cell = cell.model_copy(update={"body": cell.body.model_copy(update={"units": units})})
+            setup["mesh"] = [f"the mesh is in {units} (its size against the seams in mm)"]
+    mesh_body = load_mesh(cell.body.mesh, cell.body.units)
     if mesh_body.metadata.get("repairs"):
-        setup["mesh"] = list(mesh_body.metadata["repairs"])
-    if cell_path is None and units == "m":
-        setup.setdefault("mesh", []).append("the mesh is in metres (its size against the seams in mm)")
+        setup["mesh"] = list(mesh_body.metadata["repairs"]) + setup.get("mesh", [])
     seams = [s for ref in cell.seams for s in load_seams(ref.file)]
     if len({s.id for s in seams}) != len(seams):
         raise CellError("two seams share one id; give each seam file distinct ids in its 'seam' column", "seams")
     body_update = {"sha256": sha256_file(cell.body.mesh)}
-    if cell_path is None:
+    if place:
         from seamgen.place.search import Constraints
         from seamgen.place.setup import place_body
 
-        placed = place_body(chain, mesh_body, seams, cell, constraints or Constraints()).placement
-        body_update["xyz_mm"], body_update["rpy_deg"] = placed.xyz_mm, placed.rpy_deg
-        setup["placement"] = {"score": round(placed.score, 4), "reachable": round(placed.reach.share, 4),
-                              "binds": placed.binds, "side": placed.side, "wall_s": round(placed.wall_s, 2)}
+        placed = place_body(chain, mesh_body, seams, cell, constraints or Constraints(),
+                            body_R=cell.body.matrix()[:3, :3])
+        body_update["xyz_mm"], body_update["rpy_deg"] = placed.placement.xyz_mm, placed.placement.rpy_deg
+        setup["placement"] = placed.summary()
     cell = cell.model_copy(update={
         "body": cell.body.model_copy(update=body_update),
         "seams": [r.model_copy(update={"file": r.file.resolve(), "sha256": sha256_file(r.file)}) for r in cell.seams],

@@ -37,6 +37,14 @@ class BodySetup:
             rows.append(r)
         return rows
 
+    def summary(self) -> dict:
+        """What RUN/metrics.json keeps of the placement (setup.placement): score, reachable
+        share, what binds, the side rule, wall time, the reach map rows."""
+        p = self.placement
+        return {"score": round(p.score, 4), "reachable": round(p.reach.share, 4), "binds": p.binds, "side": p.side,
+                "candidates": p.candidates, "rejected": dict(p.rejected), "wall_s": round(p.wall_s, 2),
+                "map": self.sample_rows()}
+
     def unreachable(self) -> list[dict]:
         return [r for r in self.sample_rows() if not r["reachable"]]
 
@@ -53,11 +61,11 @@ def seam_samples(seams, mesh_body, process):
 
 
 def place_body(chain, mesh_body, seams, cell, constraints: Constraints = Constraints(),
-               require: bool = True) -> BodySetup:
-    """Place the body for `chain`; with require, a placement that leaves seam samples out of
-    reach is a PlacementError naming them (exit 1)."""
+               require: bool = True, body_R: np.ndarray | None = None) -> BodySetup:
+    """Place the body for `chain` (body_R: its roll and pitch, kept); with require, a
+    placement that leaves seam samples out of reach is a PlacementError naming them (exit 1)."""
     frames, normals, labels = seam_samples(seams, mesh_body, cell.process)
-    setup = BodySetup(place(chain, frames, normals, mesh_body, cell, cell.tool, constraints), labels)
+    setup = BodySetup(place(chain, frames, normals, mesh_body, cell, cell.tool, constraints, body_R), labels)
     bad = setup.unreachable()
     if require and bad:
         named = ", ".join(f"{r['leg']} s = {r['s_mm']:.0f} mm ({r['reason']})" for r in bad[:MAX_NAMED])
