@@ -53,7 +53,8 @@ def synthetic_cell(d: Path, speed_mm_s: float) -> Path:
 
 
 def synthetic(quick: bool) -> dict:
-    from seamgen.check.stage import MotionBound, certify, check_run
+    from seamgen.check.stage import check_run
+    from seamgen.collision.certify import MotionBound, certify
     from seamgen.plan.stage import plan
     from seamgen.runfolder import write_run
     from seamgen.units import MM
@@ -78,7 +79,7 @@ def synthetic(quick: bool) -> dict:
         arm = [k for k, p in enumerate(parts) if p.name != "nozzle"]
         noz = [k for k, p in enumerate(parts) if p.name == "nozzle"]
         res_m = wc.cell.motion.check_resolution_mm * MM
-        from seamgen.check.stage import body_measure
+        from seamgen.collision.certify import body_measure
 
         reps = 1 if quick else 3
         ts, ev = [], 0

@@ -14,7 +14,8 @@ import yaml
 
 from conftest import run_cli
 from seamgen.cell.models import Tool
-from seamgen.check.stage import MotionBound, check_collisions, part_rates
+from seamgen.check import check_collisions
+from seamgen.collision.certify import MotionBound, part_rates
 from seamgen.collision.scene import CollisionScene
 from seamgen.motion.trajectory import Trajectory
 from seamgen.robots.kinematics import Chain

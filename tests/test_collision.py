@@ -10,13 +10,8 @@ import pytest
 import trimesh
 
 from seamgen.cell.models import Tool
-from seamgen.collision.scene import (
-    Clearance,
-    CollisionScene,
-    covering_spheres,
-    surface_samples,
-    tool_meshes,
-)
+from seamgen.collision.scene import Clearance, CollisionScene
+from seamgen.collision.shapes import covering_spheres, surface_samples, tool_meshes
 from seamgen.robots.kinematics import Chain
 from seamgen.robots.library import load_robot
 

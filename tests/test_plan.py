@@ -41,16 +41,21 @@ def test_naive_and_search_agree_on_a_free_seam(plate_cell):
     assert b.metrics["axis_error_deg"]["max"] < 0.01
 
 
-def test_default_placement_without_a_cell(plate_cell, capsys):
+def test_placement_without_a_cell_is_written_to_the_run(plate_cell, capsys):
+    """No cell file: seamgen.place puts the body in front of the robot (docs/placement.md);
+    RUN/cell.yaml carries the chosen pose and home, metrics.json the placement's score."""
     run = plate_cell / "run0"
     code, out, err = run_cli(["plan", plate_cell / "body.stl", plate_cell / "seam.csv", "--out", run], capsys)
-    assert code in (0, 1), err
+    assert code == 0, err
     cell = yaml.safe_load((run / "cell.yaml").read_text())
     wc = load_workcell(plate_cell / "body.stl", plate_cell / "seam.csv")
-    # the rule: seam bounding-box centre 0.6 x reach in front of the robot at shoulder height
+    assert cell["robot"] == "kr16" and cell["body"]["xyz_mm"] == list(wc.cell.body.xyz_mm)
+    assert cell["home_deg"] == wc.cell.home_deg
+    m = json.loads((run / "metrics.json").read_text())
+    assert m["setup"]["placement"]["reachable"] == 1.0 and m["setup"]["placement"]["score"] > 0.5
+    # the plate faces up: the seam lies below the shoulder, in front of the robot
     mid = (wc.legs[0].surface.min(0) + wc.legs[0].surface.max(0)) / 2
-    assert np.allclose(mid, [0.6 * 1.768, 0, 0.675], atol=1e-6)
-    assert cell["robot"] == "kr16"
+    assert mid[2] <= 0.675 + 1e-9 and np.hypot(mid[0], mid[1]) > 0.3
 
 
 def test_dp_picks_least_motion_and_wraps_the_rotation_circle():

@@ -205,18 +205,18 @@ def test_cartesian_ptp_takes_the_written_configuration(door_image):
 
 
 def test_ptp_profile_respects_limits():
-    from seamgen.verify import _ptp_eval, _ptp_profile
+    from seamgen.verify import ptp_eval, ptp_profile
 
     dq = np.array([1.0, -0.5, 0.2, 0.0, 2.0, 0.1])
     vmax = np.array([2.0, 2.0, 2.0, 4.0, 4.0, 8.0])
     amax = 2.5 * vmax
-    T, v_s, a_s = _ptp_profile(dq, vmax, amax)
+    T, v_s, a_s = ptp_profile(dq, vmax, amax)
     tau = np.linspace(0, T, 2001)
-    s, sd, sdd = _ptp_eval(tau, T, v_s, a_s)
+    s, sd, sdd = ptp_eval(tau, T, v_s, a_s)
     assert s[0] == 0 and abs(s[-1] - 1) < 1e-12 and np.all(np.diff(s) >= -1e-12)
     assert np.all(np.abs(np.outer(sd, dq)) <= vmax + 1e-9) and np.all(np.abs(np.outer(sdd, dq)) <= amax + 1e-9)
     assert np.isclose(np.max(np.abs(np.outer(sd, dq)) / vmax), 1.0)  # the slowest joint runs at its limit
-    T2, v2, a2 = _ptp_profile(np.array([0.01, 0, 0, 0, 0, 0]), vmax, amax)  # short: triangle
+    T2, v2, a2 = ptp_profile(np.array([0.01, 0, 0, 0, 0, 0]), vmax, amax)  # short: triangle
     assert np.isclose(T2, 2 * np.sqrt(0.01 / amax[0])) and v2 * 0.01 < vmax[0]
 
 
@@ -484,7 +484,7 @@ def test_blend_is_sampled_at_the_programmed_speed(door_image):
     pre-point, blended with 10 mm. The samples run on the parabola sqrt(-x) + sqrt(y) =
     sqrt(d) (corner coordinates), every <= 12 ms at the programmed speed; the blend costs
     its length / v; its samples belong to the corner's LIN, the next LIN starts where it ends."""
-    from seamgen.verify import _tcp_speed, interpret
+    from seamgen.verify import interpret, tcp_speed
 
     image, wc, _ = door_image
     ipre = next(k for k, st in enumerate(image.steps) if st.kind == "ptp" and st.pose is not None)
@@ -516,7 +516,7 @@ def test_blend_is_sampled_at_the_programmed_speed(door_image):
     assert np.max(np.diff(t)) <= wc.cell.motion.ipo_cycle_ms / 1000 + 1e-9
     chord_speed = np.linalg.norm(np.diff(p, axis=0), axis=1) / np.diff(t)
     assert np.allclose(chord_speed, v, rtol=2e-3)  # chords of the curve: at most 0.2 % short at 1.2 mm steps
-    speed = _tcp_speed(traj, it.arc_factor)[np.r_[k2, k3]]  # what the speed gate reads: along the curve
+    speed = tcp_speed(traj, it.arc_factor)[np.r_[k2, k3]]  # what the speed gate reads: along the curve
     assert np.allclose(speed, v, rtol=1e-5) and np.min(chord_speed) < v * (1 - 1e-4)
     blend_len = d * (1 + np.arcsinh(1.0) / np.sqrt(2))
     assert np.isclose(t[-1] - t[0], (2 * L - 2 * d + blend_len) / v, rtol=1e-9)

@@ -11,8 +11,8 @@ Geometry model
 * The body is a triangle surface (sheet metal): distances are surface distances, and a
   collision is a robot part (a solid convex hull) intersecting a body triangle.
 
-How a query works (FCL facts measured on a 2-core machine, see PITFALLS.md)
----------------------------------------------------------------------------
+How a query works (python-fcl, measured on a 2-core machine; docs/benchmarks.md#collision)
+-----------------------------------------------------------------------------------------
 * **Cheap lower bound first.** The body surface is sampled so densely that every surface
   point lies within `h` (`sample_spacing`) of a sample (the vertices of a longest-edge
   bisection of the triangles; about area / h² points), and the samples go into a cKDTree.
@@ -29,7 +29,8 @@ How a query works (FCL facts measured on a 2-core machine, see PITFALLS.md)
   which runs one GJK per body triangle — 75–100/s for an upper arm near a 50k-triangle
   body; GJK on fcl.Cylinder was also measured up to 1.6 mm off against large triangles).
 * **Distances ≥ cutoff are reported as exactly `cutoff`** ("≥ cutoff"), with no closest
-  link (``None`` / index -1) and no points. Pass ``cutoff=np.inf`` for exact distances
+  link (``None`` / index -1) and no points. The default cutoff `CUTOFF_M` (0.1 m) is the
+  one of every stage (plan, check, verify, report). Pass ``cutoff=np.inf`` for exact distances
   everywhere (that is also the naive reference used in tests and benchmarks).
 * **Contact**: FCL's distance is meaningless on penetration (it returns -1 or 0), so contact
   is detected with `fcl.collide`; the reported distance is then ``-penetration depth``
@@ -49,12 +50,16 @@ takes such a set too. Pairs that touch *by construction* are ignored from the st
 their links touch at every configuration (a spherical wrist whose link-4 shape ends at the
 wrist centre and whose link-6 shape starts there, as in the URDF generated from a DH table),
 so testing them says nothing and would reject every configuration. Any other contact of
-such a wrist (the gun folded back into the forearm) is still tested.
+such a wrist (the gun folded back into the forearm) is still tested. `hull_distance` is the
+exact distance of one such pair (the continuous check's self-distances,
+seamgen.collision.certify).
+
+The geometry (tool cylinders, body samples, covering spheres, FCL objects) is built by
+seamgen.collision.shapes.
 """
 
 from __future__ import annotations
 
-import hashlib
 import itertools
 import warnings
 from dataclasses import dataclass
@@ -63,16 +68,15 @@ from typing import Iterable, NamedTuple
 import fcl
 import numpy as np
 import trimesh
-from scipy.spatial import ConvexHull, cKDTree
+from scipy.spatial import cKDTree
 
 from seamgen.cell.models import Tool
+from seamgen.collision.shapes import (TOOL_PARTS, bounding_sphere, covering_spheres, fcl_bvh, fcl_convex, inflated_hull,
+                                      surface_samples, tool_meshes)
 from seamgen.errors import MeshError
 from seamgen.robots.kinematics import Chain
-from seamgen.units import MM
 
-GUN_MIN_LENGTH = 0.01  # m: a gun body segment shorter than this is left out
-CYLINDER_SECTIONS = 24
-
+CUTOFF_M = 0.1  # m: body distances at or beyond this are reported as this (every stage's scene)
 
 # -- results ------------------------------------------------------------------------------
 @dataclass(frozen=True, eq=False)
@@ -104,209 +108,14 @@ class ClearanceBatch(NamedTuple):
     nozzle_distance: np.ndarray
 
 
-# -- tool geometry ------------------------------------------------------------------------
-def _cylinder(radius: float, p0, p1, sections: int = CYLINDER_SECTIONS) -> trimesh.Trimesh:
-    """Prism circumscribed about the cylinder of `radius` on the segment p0-p1."""
-    r_out = radius / np.cos(np.pi / sections)
-    return trimesh.creation.cylinder(radius=r_out, segment=np.array([p0, p1], float), sections=sections)
-
-
-def tool_meshes(tool: Tool, tcp_in_flange: np.ndarray) -> dict[str, trimesh.Trimesh]:
-    """The tool's collision cylinders in the FLANGE frame (metres).
-
-    "nozzle": radius nozzle_radius, from the TCP back nozzle_length along -z of the TCP;
-    "gun": radius body_radius, from the flange origin to the nozzle root (left out when that
-    segment is shorter than 1 cm). Both are prisms circumscribed about the cylinders."""
-    T = np.asarray(tcp_in_flange, float)
-    tip, z = T[:3, 3], T[:3, 2] / np.linalg.norm(T[:3, 2])
-    root = tip - tool.nozzle_length_mm * MM * z
-    out = {"nozzle": _cylinder(tool.nozzle_radius_mm * MM, root, tip)}
-    if np.linalg.norm(root) >= GUN_MIN_LENGTH:
-        out["gun"] = _cylinder(tool.body_radius_mm * MM, np.zeros(3), root)
-    return out
-
-
-# -- sampling and bounding spheres --------------------------------------------------------
-def _covering_radius(tri: np.ndarray) -> np.ndarray:
-    """Largest distance from a point of each triangle (T, 3, 3) to its nearest vertex: the
-    circumradius of an acute triangle, half the longest edge otherwise."""
-    e = np.linalg.norm(tri - np.roll(tri, -1, axis=1), axis=-1)  # (T, 3)
-    L = e.max(axis=1)
-    acute = 2 * L**2 < (e**2).sum(axis=1)
-    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=-1)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        R = e.prod(axis=1) / (4 * area)
-    return np.where(acute & (area > 0), R, L / 2)
-
-
-def surface_samples(mesh: trimesh.Trimesh, h: float) -> np.ndarray:
-    """Points on the surface such that every surface point is within `h` of one of them.
-
-    Triangles are bisected at their longest edge until the covering radius of each piece by
-    its vertices is ≤ h; the samples are the (unique) vertices. Slivers split only along
-    their length, so long thin triangles stay cheap."""
-    V = np.asarray(mesh.vertices, float)
-    F = np.asarray(mesh.faces)
-    tri = V[F]
-    done = [V[np.unique(F)]]
-    while len(tri):
-        big = _covering_radius(tri) > h
-        tri = tri[big]
-        if not len(tri):
-            break
-        e = np.linalg.norm(tri - np.roll(tri, -1, axis=1), axis=-1)  # edge k: vertex k -> k+1
-        k = e.argmax(axis=1)
-        i = np.arange(len(tri))
-        a, b, c = tri[i, k], tri[i, (k + 1) % 3], tri[i, (k + 2) % 3]
-        m = (a + b) / 2
-        done.append(m)
-        tri = np.concatenate([np.stack([a, m, c], axis=1), np.stack([m, b, c], axis=1)])
-    P = np.concatenate(done)
-    return np.unique(np.round(P, 9), axis=0)
-
-
-def _clip_segments(p0, p1, A, b, eps=1e-9):
-    """Clip segments p0-p1 (S, 3) to the polytope A x + b ≤ 0; endpoints of the non-empty parts."""
-    d = p1 - p0
-    num = -(p0 @ A.T + b)  # (S, H): constraint t * den ≤ num
-    den = d @ A.T
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = num / den
-    upper = np.where(den > 1e-15, t, np.inf).min(axis=1)
-    lower = np.where(den < -1e-15, t, -np.inf).max(axis=1)
-    parallel_out = ((np.abs(den) <= 1e-15) & (num < -eps)).any(axis=1)
-    t0, t1 = np.maximum(lower, 0.0), np.minimum(upper, 1.0)
-    ok = (t0 <= t1 + eps) & ~parallel_out
-    return np.concatenate([p0[ok] + t0[ok, None] * d[ok], p0[ok] + t1[ok, None] * d[ok]])
-
-
-def _bounding_sphere(P: np.ndarray) -> tuple[np.ndarray, float]:
-    c = (P.min(axis=0) + P.max(axis=0)) / 2
-    return c, float(np.sqrt(((P - c) ** 2).sum(axis=1).max()))
-
-
-_SPHERE_CACHE: dict[tuple[str, float], tuple[np.ndarray, np.ndarray]] = {}
-COVER_VERSION = 1  # bump when `_covering_spheres` changes: the disk cache is keyed by it
-
-
-def _disk_cache_dir():
-    import os
-    from pathlib import Path
-
-    return Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "seamgen" / "spheres"
-
-
-def covering_spheres(vertices: np.ndarray, cell: float) -> tuple[np.ndarray, np.ndarray]:
-    """Cached `_covering_spheres`: in memory, and on disk under ~/.cache/seamgen (robots and
-    tools repeat between scenes and runs; the KR 120's hulls take ~8 s to cover)."""
-    V = np.ascontiguousarray(vertices, dtype=float)
-    key = (hashlib.sha1(V.tobytes()).hexdigest(), float(cell))
-    if key not in _SPHERE_CACHE:
-        if len(_SPHERE_CACHE) > 256:
-            _SPHERE_CACHE.clear()
-        path = _disk_cache_dir() / f"v{COVER_VERSION}-{key[0]}-{key[1]:.6g}.npz"
-        try:
-            with np.load(path) as z:
-                _SPHERE_CACHE[key] = (z["C"], z["r"])
-        except (OSError, KeyError, ValueError):
-            _SPHERE_CACHE[key] = _covering_spheres(V, cell)
-            try:
-                import io as _io
-
-                from seamgen.files import atomic_write_bytes
-
-                buf = _io.BytesIO()
-                np.savez(buf, C=_SPHERE_CACHE[key][0], r=_SPHERE_CACHE[key][1])
-                atomic_write_bytes(path, buf.getvalue())
-            except OSError:  # a read-only home is fine: the cache is an optimisation
-                pass
-    C, r = _SPHERE_CACHE[key]
-    return C.copy(), r.copy()
-
-
-def _covering_spheres(vertices: np.ndarray, cell: float) -> tuple[np.ndarray, np.ndarray]:
-    """Spheres (centres (S, 3), radii (S,)) whose union contains the convex hull of `vertices`.
-
-    The hull is cut by a grid of cells (edge ≈ `cell`) aligned with its principal axes; each
-    piece hull ∩ cell is a convex polytope whose vertices are the endpoints of the hull edges
-    clipped to the cell and of the cell edges clipped to the hull, and a sphere around those
-    vertices contains the piece."""
-    V = np.asarray(vertices, float)
-    mean = V.mean(axis=0)
-    _, _, Wt = np.linalg.svd(V - mean, full_matrices=False)
-    U = Wt.T  # columns: principal axes
-    X = (V - mean) @ U
-    try:
-        hull = ConvexHull(X)
-    except Exception:  # degenerate (flat) hull: one bounding sphere
-        c, r = _bounding_sphere(V)
-        return c[None], np.array([r + 1e-9])
-    A, b = hull.equations[:, :3], hull.equations[:, 3]
-    simp = hull.simplices
-    E = np.unique(np.sort(np.concatenate([simp[:, [0, 1]], simp[:, [1, 2]], simp[:, [0, 2]]]), axis=1), axis=0)
-    lo, hi = X.min(axis=0), X.max(axis=0)
-    n = np.maximum(1, np.ceil((hi - lo) / cell - 1e-9)).astype(int)
-    size = (hi - lo) / n
-    corners = np.array(list(itertools.product((0, 1), repeat=3)), float)
-    cedges = np.array([(a, b_) for a in range(8) for b_ in range(a + 1, 8)
-                       if np.sum(np.abs(corners[a] - corners[b_])) == 1])
-    box_A = np.vstack([np.eye(3), -np.eye(3)])
-    cells = np.array(list(itertools.product(*(range(k) for k in n))), float)
-    # cheap rejection: a cell is empty if all its corners are outside one hull plane
-    cc_all = lo + (cells[:, None, :] + corners[None]) * size  # (C, 8, 3)
-    outside = ((cc_all @ A.T + b) > 1e-9).all(axis=1).any(axis=1)
-    centres, radii = [], []
-    for idx in cells[~outside]:
-        c_lo = lo + idx * size
-        c_hi = c_lo + size
-        pad = 1e-9
-        box_b = np.concatenate([-(c_hi + pad), c_lo - pad])
-        pts = [_clip_segments(X[E[:, 0]], X[E[:, 1]], box_A, box_b)]
-        cc = c_lo + corners * size
-        pts.append(_clip_segments(cc[cedges[:, 0]], cc[cedges[:, 1]], A, b - 1e-9))
-        P = np.concatenate(pts)
-        if len(P) == 0:
-            continue
-        c, r = _bounding_sphere(P)
-        centres.append(c)
-        radii.append(r)
-    C = np.array(centres) @ U.T + mean
-    return C, np.array(radii) + 1e-9
-
-
-def _fcl_convex(m: trimesh.Trimesh) -> fcl.Convex:
-    F = np.hstack([np.full((len(m.faces), 1), 3), m.faces]).ravel()
-    return fcl.Convex(np.asarray(m.vertices, float), len(m.faces), F)
-
-
-def _fcl_bvh(m: trimesh.Trimesh) -> fcl.BVHModel:
-    bvh = fcl.BVHModel()
-    bvh.beginModel(len(m.vertices), len(m.faces))
-    bvh.addSubModel(np.asarray(m.vertices, float), np.asarray(m.faces, dtype=np.int32))
-    bvh.endModel()
-    return bvh
-
-
-def inflated_hull(hull: trimesh.Trimesh, margin: float) -> trimesh.Trimesh:
-    """A convex polytope that contains every point within `margin` of `hull` (a conservative
-    Minkowski sum with a ball): the hull of the vertices shifted along a set of directions,
-    the shift enlarged so the directions' polytope circumscribes the unit sphere."""
-    U = trimesh.creation.icosphere(subdivisions=1).vertices  # 42 directions
-    # radius of the sphere inscribed in the direction polytope -> enlarge by its inverse
-    D = trimesh.convex.convex_hull(U)
-    inscribed = float(np.min(np.einsum("ij,ij->i", D.face_normals, D.triangles_center)))
-    P = (np.asarray(hull.vertices)[:, None, :] + (margin / inscribed) * U[None]).reshape(-1, 3)
-    return trimesh.convex.convex_hull(P)
-
-
 class _Part:
     """One rigid collision part: a convex hull fixed to chain link `parent`."""
 
     def __init__(self, name: str, index: int, parent: int, hull: trimesh.Trimesh, cell: float):
         self.name, self.index, self.parent, self.hull = name, index, parent, hull
-        self.convex = fcl.CollisionObject(_fcl_convex(hull))
-        self.surface = fcl.CollisionObject(_fcl_bvh(hull))
-        c, r = _bounding_sphere(np.asarray(hull.vertices))
+        self.convex = fcl.CollisionObject(fcl_convex(hull))
+        self.surface = fcl.CollisionObject(fcl_bvh(hull))
+        c, r = bounding_sphere(np.asarray(hull.vertices))
         self.c1, self.r1 = c, r + 1e-9
         self.cs, self.rs = covering_spheres(hull.vertices, cell)
 
@@ -384,7 +193,7 @@ class CollisionScene:
     Queries move the FCL objects: one scene must not be used from several threads at once.
     """
 
-    def __init__(self, chain: Chain, body: trimesh.Trimesh, tool: Tool, cutoff: float = 0.1,
+    def __init__(self, chain: Chain, body: trimesh.Trimesh, tool: Tool, cutoff: float = CUTOFF_M,
                  sample_spacing: float = 0.01, sphere_cell: float = 0.08,
                  ignore_pairs: Iterable[tuple[str, str]] = ()):
         self.chain = chain
@@ -395,14 +204,14 @@ class CollisionScene:
         if not np.allclose(chain.tcp, tool.tcp_matrix(), atol=1e-9):
             warnings.warn("CollisionScene: chain.tcp differs from tool.tcp_matrix(); the tool "
                           "cylinders are placed at chain.tcp", stacklevel=2)
-        self.link_names: tuple[str, ...] = tuple(robot.link_names) + ("gun", "nozzle")
+        self.link_names: tuple[str, ...] = tuple(robot.link_names) + TOOL_PARTS
         last = len(robot.link_names) - 1
         parts: list[_Part] = []
         for i, m in enumerate(robot.link_meshes):
             if m is not None and len(m.faces):
                 parts.append(_Part(robot.link_names[i], i, i, m.convex_hull, sphere_cell))
         tm = tool_meshes(tool, chain.tcp)
-        for name in ("gun", "nozzle"):
+        for name in TOOL_PARTS:
             if name in tm:
                 m = tm[name].copy()
                 m.apply_transform(robot.tip)  # flange frame -> last link frame
@@ -420,7 +229,7 @@ class CollisionScene:
         if body is None or len(getattr(body, "faces", ())) == 0:
             raise MeshError("the collision body has no triangles", "body")
         self.body = body
-        self._body = fcl.CollisionObject(_fcl_bvh(body))
+        self._body = fcl.CollisionObject(fcl_bvh(body))
         self._samples = surface_samples(body, self.h)
         self._tree = cKDTree(self._samples)
         self._dreq = fcl.DistanceRequest(enable_nearest_points=True)
@@ -433,9 +242,9 @@ class CollisionScene:
         self._pairs = {True: [], False: []}
         for a, b in itertools.combinations(range(len(parts)), 2):
             pa, pb = parts[a], parts[b]
-            if {pa.name, pb.name} == {"gun", "nozzle"}:
+            if {pa.name, pb.name} == set(TOOL_PARTS):
                 continue  # one rigid tool
-            tool_a, tool_b = pa.name in ("gun", "nozzle"), pb.name in ("gun", "nozzle")
+            tool_a, tool_b = pa.name in TOOL_PARTS, pb.name in TOOL_PARTS
             self._pairs[False].append((a, b))
             if tool_a or tool_b:
                 link = pb if tool_a else pa
@@ -576,7 +385,7 @@ class CollisionScene:
         cache = self.__dict__.setdefault("_inflated_cache", {})
         if key not in cache:
             hull = self.parts[k].hull if margin <= 0 else inflated_hull(self.parts[k].hull, margin)
-            cache[key] = fcl.CollisionObject(_fcl_convex(hull))
+            cache[key] = fcl.CollisionObject(fcl_convex(hull))
         return cache[key]
 
     def exact_distances(self, q) -> dict[str, float]:
@@ -615,6 +424,17 @@ class CollisionScene:
             if fcl.collide(pa.convex, pb.convex, self._creq):
                 out.append((pa.name, pb.name))
         return out
+
+    def hull_distance(self, a: int, b: int, poses: np.ndarray) -> float:
+        """Exact distance (m) between the convex hulls of parts a and b (indices into `parts`)
+        at one configuration's link poses (`chain.link_poses`, (links, 4, 4)); 0 when they
+        touch or overlap."""
+        A, B = self.parts[a], self.parts[b]
+        A.place(poses[A.parent])
+        B.place(poses[B.parent])
+        if fcl.collide(A.convex, B.convex, self._creq, fcl.CollisionResult()):
+            return 0.0
+        return max(0.0, fcl.distance(A.convex, B.convex, self._dreq_fast, fcl.DistanceResult()))
 
     def checked_pairs(self, skip_adjacent: bool = True) -> list[tuple[int, int]]:
         """Index pairs into `parts` that `self_collisions` tests (ignored pairs left out)."""

@@ -8,6 +8,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from seamgen.gates import PLAN, Tolerances
+from seamgen.gates import gates as gate_table
 from seamgen.geometry.rotations import angle_between
 from seamgen.geometry.seam import SeamLeg
 from seamgen.units import DEG, MM
@@ -117,16 +119,7 @@ def metrics(wc, evals: list[PathEval], planner: str, reasons: dict[str, str]) ->
 
 
 def gates(wc, m: dict) -> dict[str, bool]:
-    """Quality gates of an untimed path; every one must hold for exit 0."""
-    p, pl = wc.cell.process, wc.cell.planner
-    if "tracking_error_mm" not in m:
+    """Quality gates of an untimed path (seamgen.gates.PLAN); every one must hold for exit 0."""
+    if "tracking_error_mm" not in m:  # no path for any seam
         return {"all_seams_ok": False}
-    return {
-        "tracking": m["tracking_error_mm"]["max"] <= p.position_tolerance_mm,
-        "axis": m["axis_error_deg"]["max"] <= p.axis_tolerance_deg,
-        "collisions": m["collisions"] == 0,
-        "clearance": m["min_clearance_mm"] >= p.clearance_mm,
-        "joint_limits": m["joint_limit_margin_deg"] >= 0,
-        "wrist": m["min_wrist_angle_deg"] >= pl.wrist_min_deg,
-        "all_seams_ok": all(s["ok"] for s in m["seams"]),
-    }
+    return gate_table(m, Tolerances.from_cell(wc.cell), PLAN)

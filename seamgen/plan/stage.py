@@ -25,9 +25,9 @@ class PlanOutcome:
 
 
 def make_scene(wc):
-    from seamgen.collision.scene import CollisionScene
+    from seamgen.collision.scene import CUTOFF_M, CollisionScene
 
-    return CollisionScene(wc.chain, wc.body, wc.cell.tool)
+    return CollisionScene(wc.chain, wc.body, wc.cell.tool, cutoff=CUTOFF_M)
 
 
 def plan(wc, planner: str = "search", scene=None) -> PlanOutcome:

@@ -98,7 +98,7 @@ def subsample(n: int, limit: int, keep: np.ndarray | None = None) -> np.ndarray:
 
 
 def sample_series(wc, traj: Trajectory, scene) -> Series:
-    from seamgen.check.stage import CUTOFF_M, reference_errors, speed_profile
+    from seamgen.check import CUTOFF_M, reference_errors, speed_profile
 
     track, axis = reference_errors(wc, traj)
     speed = speed_profile(traj, wc.chain)

@@ -426,7 +426,8 @@ def make_clearance_sim(wc, cap: float, margin: float, backend: str = "fcl", scen
     CollisionScene (`scene`, built when None; one scene may serve several envs stepped in
     one thread); "bullet": pybullet."""
     from seamgen.collision.groups import SceneClearance
-    from seamgen.collision.scene import CollisionScene, tool_meshes
+    from seamgen.collision.scene import CollisionScene
+    from seamgen.collision.shapes import tool_meshes
 
     tm = tool_meshes(wc.cell.tool, wc.chain.tcp)
     names = wc.robot.link_names

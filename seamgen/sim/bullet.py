@@ -1,10 +1,14 @@
-"""pybullet behind a small class: the ONLY module in seamgen that imports pybullet.
+"""pybullet behind a small class. Only seamgen/sim/ uses pybullet, and within it only this
+module imports it: `seamgen.sim.clearance` (the pybullet clearance simulator) works through
+`BulletRobot` (tests/test_rl_env.py::test_only_seamgen_sim_imports_pybullet keeps pybullet
+out of the rest of seamgen).
 
 `BulletRobot` loads a RobotModel's resolved URDF into a private DIRECT client (fixed base at
 a world pose, no self-collision, fixed links kept) and offers link-frame forward
-kinematics, the geometric Jacobian of a point on the tip link, static concave body meshes
-and closest-point queries between a link and those bodies. It is the independent
-reference for the numpy kinematics and a collision back end; it never steps dynamics.
+kinematics, the geometric Jacobian of a point on the tip link, static concave body meshes,
+convex shapes placed by the caller (the tool), and closest-point queries between a link or
+such a shape and the bodies. It is the independent reference for the numpy kinematics and
+a collision back end; it never steps dynamics.
 
 Conventions handled here: pybullet quaternions are (x, y, z, w); the base pose and the
 point of `calculateJacobian` are relative to a link's centre-of-mass (inertial) frame, so
@@ -167,6 +171,30 @@ class BulletRobot:
         p.changeDynamics(uid, -1, collisionMargin=0.0, physicsClientId=self.cid)
         self._bodies.append(uid)
         return uid
+
+    def add_convex_shape(self, vertices) -> int:
+        """Add a convex shape (the hull of `vertices`, metres, in its own frame, no collision
+        margin) that the caller places with `place`. It is not one of the bodies `closest`
+        measures against."""
+        c = self.cid
+        shape = p.createCollisionShape(p.GEOM_MESH, vertices=np.asarray(vertices, float).tolist(), physicsClientId=c)
+        uid = p.createMultiBody(baseMass=0, baseCollisionShapeIndex=shape, physicsClientId=c)
+        p.changeDynamics(uid, -1, collisionMargin=0.0, physicsClientId=c)
+        return uid
+
+    def place(self, uid: int, pose: np.ndarray) -> None:
+        """Move a shape or body to `pose` (4x4, world)."""
+        T = np.asarray(pose, float)
+        p.resetBasePositionAndOrientation(uid, list(map(float, T[:3, 3])), _quat(T), physicsClientId=self.cid)
+
+    def closest_between(self, uid: int, body: int, max_distance: float):
+        """(distance, point_on_shape, point_on_body) of the nearest pair between two shapes or
+        bodies within `max_distance`, else None; negative on penetration."""
+        best = None
+        for c in p.getClosestPoints(uid, body, max_distance, physicsClientId=self.cid):
+            if best is None or c[8] < best[8]:
+                best = c
+        return None if best is None else (float(best[8]), np.array(best[5]), np.array(best[6]))
 
     def closest(self, link_name: str, max_distance: float):
         """(distance, point_on_link, point_on_body) of the nearest pair between link
