@@ -67,10 +67,13 @@ def is_run(path: Path) -> bool:
 
 # -- plan / learn ----------------------------------------------------------------------------
 def write_run(out: Path, cell_dict: dict, trajectory: dict, metrics: dict,
-              extra_dirs: dict[str, str | Path] | None = None) -> Path:
+              extra_dirs: dict[str, str | Path] | None = None, setup: dict | None = None) -> Path:
     """Write RUN/cell.yaml, RUN/trajectory.npz, RUN/metrics.json as one atomic folder;
-    extra_dirs {name: source folder} are copied in as RUN/name/ in the same staging."""
+    extra_dirs {name: source folder} are copied in as RUN/name/ in the same staging; setup
+    (what seamgen chose for the cell: Workcell.setup) goes into metrics.json as "setup"."""
     out = Path(out)
+    if setup:
+        metrics = {**metrics, "setup": setup}
     with staged_dir(out) as tmp:
         atomic_write_text(tmp / CELL, yaml.safe_dump({"format_version": FORMAT_VERSION, **cell_dict}, sort_keys=False))
         atomic_write_bytes(tmp / TRAJECTORY, npz_bytes({"format_version": FORMAT_VERSION, **trajectory}))

@@ -77,6 +77,14 @@ def run_cli(args, capsys=None):
     return code, cap.out, cap.err
 
 
+def export_to(run: Path, fmt: str, out: Path | None = None, capsys=None) -> Path:
+    """`seamgen export RUN --format FMT [--out OUT]`, asserted to exit 0; returns the program
+    folder (OUT, or RUN/programs/FMT without it)."""
+    code, _, err = run_cli(["export", run, "--format", fmt, *(["--out", out] if out is not None else [])], capsys)
+    assert code == 0, err
+    return out if out is not None else run / "programs" / fmt
+
+
 _CHECKED: dict = {}
 
 

@@ -94,9 +94,14 @@ def test_a_stale_policy_is_refused_unless_forced(trained, tmp_path):
     assert code == 2
     assert "stale policy" in err and "seam file" in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "r1").exists()
+    # forced: the policy (seed 1) rolls out on the 110 mm seam. Its residual is bounded (0.1 mm
+    # per step, tilt 0.5 deg) on top of the tracker, and the plate is 65 mm clear of the robot:
+    # every gate passes, exit 0.
     code, out, err = _cli(["learn", "--cell", other / "cell.yaml", "--load", run, "--force", "--out", tmp_path / "r2"])
-    assert code in (0, 1), err
-    assert (tmp_path / "r2" / "metrics.json").is_file()
+    assert code == 0, err
+    m = json.loads((tmp_path / "r2" / "metrics.json").read_text())
+    assert m["train"]["loaded"].endswith("policy") and all(m["gates"].values())
+    assert [(s["length_mm"], s["ok"]) for s in m["seams"]] == [(110.0, True)]
 
 
 def test_init_from_fine_tunes_on_a_variant(trained, tmp_path):

@@ -7,7 +7,6 @@ from __future__ import annotations
 import json
 import shutil
 
-import pytest
 from conftest import ROOT, run_cli
 
 from seamgen.regress import compare, default_tol, failing_figures, updated_expected
@@ -48,9 +47,11 @@ def test_malformed_expected_is_a_one_line_error(tmp_path, capsys):
 
 def test_unknown_cell_and_missing_folder(tmp_path, capsys):
     code, _, err = run_cli(["regress", tmp_path / "nothing"], capsys)
-    assert code == 2 and "cells folder not found" in err
-    code, _, err = run_cli(["regress", ROOT / "cells", "--cell", "no_such", "--out", tmp_path / "r"], capsys)
-    assert code == 2 and "no_such" in err
+    assert (code, err) == (2, f"error: {tmp_path / 'nothing'}: cells folder not found\n")
+    # an unknown --cell is refused naming the option and the folder searched, before any replay
+    code, out, err = run_cli(["regress", ROOT / "cells", "--cell", "no_such", "--out", tmp_path / "r"], capsys)
+    assert (code, out, err) == (2, "", f"error: --cell: no example cell named no_such in {ROOT / 'cells'}\n")
+    assert not (tmp_path / "r").exists()
 
 
 def test_compare_rules():

@@ -1,9 +1,10 @@
-"""`seamgen report`: one self-contained HTML page of a checked door_inner run, opened in a
-real headless Chromium (selenium): every plot draws, no console error, no network request,
-the 3D view shows something (pixel variance of its screenshot; the same screenshot with the
-WebGL canvas hidden is blank and fails the threshold), the key numbers are on the page.
-Plus the per-sample values behind the plots agree with metrics.json, training curves and
-the comparison with other runs of the same cell, bad input."""
+"""`seamgen report`: one self-contained HTML page of a checked door_inner run. From the file:
+nothing external, the sections and the key numbers are on the page, the per-sample values
+behind the plots agree with metrics.json, training curves and the comparison with other runs
+of the same cell, bad input. In a real headless Chromium (selenium; those tests skip without
+chromium and chromedriver): every plot draws, no console error, no network request, the 3D
+view shows something (pixel variance of its screenshot; the same screenshot with the WebGL
+canvas hidden is blank and fails the threshold)."""
 
 from __future__ import annotations
 
@@ -49,8 +50,11 @@ def report(door, tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def browser(tmp_path_factory):
-    if not CHROMIUM.exists():
-        pytest.skip(f"{CHROMIUM} is not installed (CI installs Debian chromium + chromium-driver)")
+    """Headless Chromium; the tests that use it skip without chromium and chromedriver (the
+    plain-HTML tests run all the same)."""
+    missing = [str(p) for p in (CHROMIUM, CHROMEDRIVER) if not p.exists()]
+    if missing:
+        pytest.skip(f"{' and '.join(missing)} not installed (CI installs Debian chromium + chromium-driver)")
     from selenium import webdriver
     from selenium.webdriver.chrome.service import Service
 
@@ -96,6 +100,19 @@ def page_text(driver) -> str:
     return driver.execute_script("return document.body.innerText")
 
 
+def markup(path: Path) -> str:
+    """The page without its scripts (plotly.js, the figures' data) and style sheet."""
+    return re.sub(r"<(script|style)\b.*?</\1>", " ", path.read_text(encoding="utf-8"), flags=re.S | re.I)
+
+
+def html_text(path: Path) -> str:
+    """The page's text without a browser: tags as spaces, entities decoded, each run of
+    white space one space."""
+    from html import unescape
+
+    return re.sub(r"\s+", " ", unescape(re.sub(r"<[^>]+>", " ", markup(path))))
+
+
 # -- the file ---------------------------------------------------------------------------
 def test_report_is_one_offline_file(report, door):
     out, wall = report
@@ -106,6 +123,7 @@ def test_report_is_one_offline_file(report, door):
     assert text.count(head) == 1  # plotly.js embedded once
     assert not re.search(r"<script[^>]+src=", text)  # no external script
     assert not re.search(r"<link[^>]+href=['\"]https?:", text)
+    assert not re.search(r"\b(src|href)\s*=\s*['\"]?(https?:)?//", markup(out))  # nothing to fetch
     assert out.stat().st_size < 8e6, out.stat().st_size  # plotly.js 4.8 MB + data
     assert not (door / "report.html").exists()  # --out: the run folder is not written
     for div in ("view3d", "along-seam", "clearance-time", "joints"):
@@ -157,6 +175,24 @@ def test_decimate_keeps_the_shape():
     assert len(F2) == len(small.faces)  # under the budget: unchanged
 
 
+def test_report_shows_the_key_numbers(report, door):
+    """The key numbers, every gate and every seam are in the page's text."""
+    out, _ = report
+    m = json.loads((door / "metrics.json").read_text())
+    text = html_text(out)
+    assert f"cycle time {fmt(m['cycle_time_s'])} s" in text
+    assert f"min clearance {fmt(m['min_clearance_mm'])} mm" in text
+    assert f"{fmt(m['tracking_error_mm']['max'], 4)} mm (mean/p95/max)" in text
+    for gate, ok in m["gates"].items():
+        assert re.search(rf"{gate}\s+{'pass' if ok else 'FAIL'}", text), gate
+    assert "all quality gates pass" in text
+    for s in m["seams"]:
+        assert s["id"] in text
+    for heading in ("Quality gates", "3D view", "Along the seams", "Clearance over time", "Joints",
+                    "Other runs of this cell", "Programs", "Inputs"):
+        assert f" {heading} " in text, heading
+
+
 # -- in the browser ---------------------------------------------------------------------
 def test_report_renders_in_chromium(report, door, browser):
     out, _ = report
@@ -175,17 +211,7 @@ def test_report_renders_in_chromium(report, door, browser):
             break
         time.sleep(0.5)
     assert var > VARIANCE_MIN, var
-    # the key numbers and every gate are on the page
-    m = json.loads((door / "metrics.json").read_text())
-    text = page_text(browser)
-    assert f"cycle time {fmt(m['cycle_time_s'])} s" in text
-    assert f"min clearance {fmt(m['min_clearance_mm'])} mm" in text
-    assert f"{fmt(m['tracking_error_mm']['max'], 4)} mm (mean/p95/max)" in text
-    for gate, ok in m["gates"].items():
-        assert re.search(rf"{gate}\s+{'pass' if ok else 'FAIL'}", text), gate
-    assert "all quality gates pass" in text
-    for s in m["seams"]:
-        assert s["id"] in text
+    assert "all quality gates pass" in page_text(browser)  # the page's text is drawn
     # the test can fail: the same view with its WebGL canvas hidden is blank
     browser.execute_script("document.querySelectorAll('#view3d .gl-container, #view3d canvas')"
                            ".forEach(e => e.style.visibility = 'hidden')")
@@ -194,12 +220,12 @@ def test_report_renders_in_chromium(report, door, browser):
     assert blank < VARIANCE_MIN < var, (blank, var)
 
 
-def test_training_and_comparison(door, tmp_path, browser, capsys):
+@pytest.fixture(scope="module")
+def ppo_report(door, tmp_path_factory):
     """A 'ppo' run next to a 'search' run of the same cell (same body and seam sha256) and a
-    run of another cell: the report shows the training curves and budget, lists the search
-    run, not the other cell, in the comparison table, and the exported program (LIN points
-    per metre from export.json) with its verify.json."""
-    runs = tmp_path / "runs"
+    run of another cell, with an exported csv program and a (made-up, failed) verify.json;
+    returns (the ppo run, its report page, the program's export.json)."""
+    runs = tmp_path_factory.mktemp("siblings") / "runs"
     search, ppo, other = runs / "a-search", runs / "b-ppo", runs / "c-other"
     for d in (search, ppo, other):
         shutil.copytree(door, d, ignore=shutil.ignore_patterns("programs", "report.html"))
@@ -213,21 +239,29 @@ def test_training_and_comparison(door, tmp_path, browser, capsys):
     (ppo / "metrics.json").write_text(json.dumps(m))
     text = (other / "cell.yaml").read_text()
     (other / "cell.yaml").write_text(re.sub(r"(seams:\n- file: .*\n  sha256: )\w+", r"\g<1>" + "0" * 64, text))
-    code, _, se = run_cli(["export", ppo, "--format", "csv"], capsys)
-    assert code == 0, se
-    export = json.loads((ppo / "programs" / "csv" / "export.json").read_text())
-    (ppo / "programs" / "csv" / "verify.json").write_text(json.dumps({
+    from conftest import export_to
+
+    program = export_to(ppo, "csv")
+    export = json.loads((program / "export.json").read_text())
+    (program / "verify.json").write_text(json.dumps({
         "format": "csv", "ok": False, "gates": {"tracking": True, "clearance": False},
         "metrics": {"tracking_error_mm": {"mean": 0.05, "p95": 0.1, "max": 0.1883}, "min_clearance_mm": 9.5},
         "n_violations": 1, "violations": [{"message": "t 1.000-1.100 s: gun - body 9.5 mm apart"}]}))
-    code, so, se = run_cli(["report", ppo], capsys)
+    code, so, se = run_cli(["report", ppo])
     assert code == 0, se
     page = ppo / "report.html"
     assert so.strip() == str(page)
-    log = open_report(browser, page, n_plots=5)
-    assert not [e for e in log if e.get("level") == "SEVERE"]
-    assert browser.execute_script("return document.querySelectorAll('#training .main-svg').length") > 0
-    text = page_text(browser)
+    return ppo, page, export
+
+
+def test_training_and_comparison(ppo_report):
+    """The report of the ppo run shows the training curves and budget, lists the search run,
+    not the other cell, in the comparison table, and the exported program (LIN points per
+    metre from export.json) with its verify.json."""
+    _, page, export = ppo_report
+    assert 'id="training"' in page.read_text(encoding="utf-8")
+    text = html_text(page)
+    assert "Training curves" in text
     assert "Training budget" in text and "4 096" in text and "12.5 s" in text
     table = text[text.index("Other runs of this cell"):text.index("Programs")]
     assert "a-search" in table and "b-ppo (this)" in table and "c-other" not in table
@@ -236,6 +270,13 @@ def test_training_and_comparison(door, tmp_path, browser, capsys):
     assert f"{export['seal_lin_points']} ({export['seal_points_per_m']:.1f} /m)" in programs
     assert "verify: programs/csv" in programs and "0.1883 mm" in programs
     assert "gun - body 9.5 mm apart" in programs and re.search(r"clearance\s+FAIL", programs)
+
+
+def test_training_curves_render_in_chromium(ppo_report, browser):
+    _, page, _ = ppo_report
+    log = open_report(browser, page, n_plots=5)
+    assert not [e for e in log if e.get("level") == "SEVERE"]
+    assert browser.execute_script("return document.querySelectorAll('#training .main-svg').length") > 0
 
 
 def test_bad_input(door, tmp_path, capsys):

@@ -77,6 +77,7 @@ class ReportData:
     programs: list[dict] = field(default_factory=list)  # one per RUN/programs/<fmt>
     siblings: list[dict] = field(default_factory=list)  # runs of the same cell (this one included)
     policy_inputs: dict | None = None
+    reach_map: tuple | None = None  # (points mm (K, 3), mean rating or -1 where not reached, hover texts)
 
 
 def cell_key(cell: dict) -> tuple | None:
@@ -203,6 +204,26 @@ def scene_3d(wc, traj: Trajectory, metrics: dict) -> Scene3D:
     return Scene3D(V, F, len(body.faces), seams, instants)
 
 
+def reach_points(wc, metrics: dict) -> tuple | None:
+    """The placement's reach map (metrics.json setup.placement.map) on the seams in the
+    world: points (mm), the mean rating of each sample's best solution (-1: not reached)."""
+    rows = ((metrics.get("setup") or {}).get("placement") or {}).get("map") or []
+    legs = {leg.id: leg for leg in wc.legs}
+    P, v, text = [], [], []
+    for r in rows:
+        leg = legs.get(r.get("leg"))
+        if leg is None:
+            continue
+        i = int(np.argmin(np.abs(leg.s / MM - float(r.get("s_mm", 0.0)))))
+        rated = [r[k] for k in ("limits", "wrist", "dexterity", "clearance") if r.get(k) is not None]
+        P.append(leg.surface[i] / MM)
+        v.append(float(np.mean(rated)) if r.get("reachable") and rated else -1.0)
+        text.append(f"{leg.id} s {r.get('s_mm')} mm: " + ("rating " + ", ".join(
+            f"{k} {r[k]:.2f}" for k in ("limits", "wrist", "dexterity", "clearance") if r.get(k) is not None)
+            if r.get("reachable") else f"not reached ({r.get('reason')})"))
+    return (np.array(P), np.array(v), text) if P else None
+
+
 # -- other artefacts of the run ---------------------------------------------------------
 def training(run: Path, metrics: dict) -> dict | None:
     """The `train` block of metrics.json (or of policy/meta.json) when the run trained or
@@ -279,4 +300,4 @@ def load(run: Path) -> ReportData:
                  "axis_tolerance_deg": p.axis_tolerance_deg, "speed_mm_s": p.speed_mm_s, "cutoff_mm": CUTOFF_M / MM,
                  "speed_tolerance_pct": wc.cell.motion.speed_tolerance_pct},
         training=training(run, metrics), programs=runfolder.program_entries(run), siblings=sibling_runs(run, cell, metrics),
-        policy_inputs=(meta or {}).get("inputs"))
+        policy_inputs=(meta or {}).get("inputs"), reach_map=reach_points(wc, metrics))

@@ -176,6 +176,13 @@ def view_3d(d: ReportData) -> go.Figure:
             line=dict(color=tr[m], colorscale="Viridis", cmin=0.0, cmax=max(top, 1e-6), width=7,
                       showscale=n == 0, colorbar=dict(title="tracking mm", len=0.5, x=1.0) if n == 0 else None),
             text=[f"s {a:.0f} mm, tracking {b:.4f} mm" for a, b in zip(s.seam_s_mm[m], tr[m])], hoverinfo="text"))
+    if d.reach_map is not None:
+        P, v, text = d.reach_map
+        fig.add_trace(go.Scatter3d(
+            x=P[:, 0], y=P[:, 1], z=P[:, 2], mode="markers", name="reach map of the placement (red: not reached)",
+            marker=dict(size=5, color=[c if c >= 0 else 0.0 for c in v], colorscale="RdYlGn", cmin=0.0, cmax=1.0,
+                        line=dict(color=["red" if c < 0 else "black" for c in v], width=2)),
+            text=text, hoverinfo="text", visible="legendonly"))
     shown = _meshes_shown(sc.instants)
     for n, inst in enumerate(sc.instants):
         c = COLORS[(n + 1) % len(COLORS)]

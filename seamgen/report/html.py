@@ -140,6 +140,23 @@ def planner_section(m: dict) -> str:
     return '<div><h3>Planner</h3>' + kv(rows) + "</div>"
 
 
+def setup_section(m: dict) -> str:
+    """What seamgen chose or repaired before planning (metrics.json setup): the placement,
+    the home pose, notes on the body mesh. Empty for a cell that gave all of it."""
+    su = m.get("setup") or {}
+    rows = []
+    p = su.get("placement")
+    if p:
+        rows.append(("placement", f"score {num(p.get('score'), 3)}, {num(100 * (p.get('reachable') or 0), 0)} % of the "
+                                  f"scored seam samples reached, binds: {esc(p.get('binds'))} (side rule: "
+                                  f"{esc(p.get('side'))}; reach map in the 3D view)"))
+    if su.get("home"):
+        rows.append(("home pose", "chosen clear of the body: " + esc(su["home"])))
+    for note in su.get("mesh") or []:
+        rows.append(("body mesh", esc(note)))
+    return "<h2>Set-up</h2>" + kv(rows, "setup") if rows else ""
+
+
 def training_section(tr: dict | None) -> str:
     if not tr:
         return ""
@@ -269,7 +286,7 @@ def page(d: ReportData, js: str, figs: dict[str, str], wall_s: float | None = No
         f"<p><code>{esc(d.run.resolve())}</code> · planner <code>{esc(m.get('planner'))}</code> · "
         f"cycle time <b>{num(m.get('cycle_time_s'), 3, 's')}</b> · min clearance <b>{num(m.get('min_clearance_mm'), 3, 'mm')}</b> · {badge}</p>",
         f"<div class='grid'>{gates_section(m)}{numbers_section(d)}{planner_section(m)}{training_section(d.training)}</div>",
-        seams_section(m), failures_section(m),
+        seams_section(m), failures_section(m), setup_section(m),
         fig("view3d", "3D view", note3d),
         fig("along-seam", "Along the seams", "Tracking and axis error against the seam reference at the same arc length "
             "(as in seamgen check); TCP speed against the process speed v_ref; exact clearance (FCL) on "

@@ -1,0 +1,113 @@
+"""`seamgen learn`: train (or --load) the PPO agent and roll it out (the rl stage)."""
+
+from __future__ import annotations
+
+from enum import Enum
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+from seamgen.cli.show import err, exit_if_seams_failed, out, print_metrics
+
+
+class ActionName(str, Enum):
+    residual = "residual"
+    joint = "joint"
+    cartesian = "cartesian"
+
+
+def learn_config(config: Optional[Path], timesteps, envs, seed, action, eval_every, checkpoint_every):
+    """TrainConfig from an optional YAML file (same keys as seamgen.rl.config.TrainConfig),
+    then the command-line options on top."""
+    import yaml
+    from pydantic import ValidationError
+
+    from seamgen.errors import CellError
+    from seamgen.rl.config import TrainConfig
+
+    data: dict = {}
+    if config is not None:
+        try:
+            data = yaml.safe_load(config.read_text()) or {}
+        except (OSError, yaml.YAMLError) as e:
+            raise CellError(f"cannot read the learn config: {e}", config) from None
+    top = {"timesteps": timesteps, "seed": seed, "eval_every": eval_every, "checkpoint_every": checkpoint_every}
+    data.update({k: v for k, v in top.items() if v is not None})
+    if envs is not None:
+        data["ppo"] = {**data.get("ppo", {}), "n_envs": envs}
+    if action is not None:
+        data["env"] = {**data.get("env", {}), "action": action.value}
+    try:
+        return TrainConfig.model_validate(data)
+    except ValidationError as e:
+        err0 = e.errors()[0]
+        raise CellError(f"{'.'.join(str(x) for x in err0['loc'])}: {err0['msg']}", config or "options") from None
+
+
+def learn(
+    body: Optional[Path] = typer.Argument(None, help="Body mesh (STL/OBJ/PLY); default: the cell's body.mesh"),
+    seam: Optional[Path] = typer.Argument(None, help="Seam CSV; default: the cell's seams"),
+    cell: Optional[Path] = typer.Option(None, "--cell", help="Cell YAML"),
+    robot: Optional[str] = typer.Option(None, "--robot", help="Built-in robot name or URDF path (overrides the cell)"),
+    timesteps: Optional[int] = typer.Option(None, "--timesteps", min=1, help="Training budget in env steps (default 40000)"),
+    envs: Optional[int] = typer.Option(None, "--envs", min=1, help="Parallel environments (default 4)"),
+    seed: Optional[int] = typer.Option(None, "--seed", help="Random seed (default 0)"),
+    init_from: Optional[Path] = typer.Option(None, "--init-from", help="Warm start: fine-tune this policy (RUN or POLICY folder)"),
+    load: Optional[Path] = typer.Option(None, "--load", help="Skip training: roll out this policy (RUN or POLICY folder)"),
+    resume: bool = typer.Option(False, "--resume", help="Continue an interrupted training from its last checkpoint"),
+    force: bool = typer.Option(False, "--force", help="Use a --load policy even if it was trained on other cell inputs"),
+    action: Optional[ActionName] = typer.Option(None, "--action", help="Action space (default residual)"),
+    out_dir: Optional[Path] = typer.Option(None, "--out", help="Run folder (default: seamgen-runs/<time>-ppo)"),
+    config: Optional[Path] = typer.Option(None, "--config", help="YAML with training settings (seamgen.rl.config.TrainConfig keys)"),
+    eval_every: Optional[int] = typer.Option(None, "--eval-every", min=1, help="Steps between evaluations (default 8192)"),
+    checkpoint_every: Optional[int] = typer.Option(None, "--checkpoint-every", min=1, help="Steps between checkpoints (default 8192)"),
+    tensorboard: Optional[Path] = typer.Option(None, "--tensorboard", help="Write TensorBoard logs to this folder"),
+):
+    """Train (or --load) the moving-target PPO agent and roll it out into the joint path;
+    writes RUN/cell.yaml, trajectory.npz, metrics.json and policy/."""
+    import shutil
+
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+    from seamgen.rl.train import checkpoint_dir
+    from seamgen.rl.train import learn as run_learn
+    from seamgen.runfolder import new_run_path, write_run
+    from seamgen.workcell import cell_to_yaml_dict, load_workcell
+
+    if load is not None and (resume or init_from is not None):
+        raise typer.BadParameter("--load rolls out a finished policy: it cannot be combined with --resume or --init-from")
+    if resume and init_from is not None:
+        raise typer.BadParameter("--resume continues its own checkpoint: drop --init-from")
+    if load is not None:
+        given = [n for n, v in (("--action", action), ("--config", config), ("--timesteps", timesteps), ("--envs", envs),
+                                ("--eval-every", eval_every), ("--checkpoint-every", checkpoint_every)) if v is not None]
+        if given:
+            raise typer.BadParameter(f"--load rolls out the policy with the settings it was trained with: drop {', '.join(given)}")
+    cfg = learn_config(config, timesteps, envs, seed, action, eval_every, checkpoint_every)
+    wc = load_workcell(body, seam, cell, robot)
+    run = out_dir or new_run_path("ppo")
+    ckpt = checkpoint_dir(run, out_dir is not None, wc, cfg)
+    if load is None and not resume and ckpt.exists():
+        shutil.rmtree(ckpt)  # a fresh run does not mix with an old interrupted one
+    columns = (TextColumn("learn"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), TextColumn("eta"),
+               TimeRemainingColumn(), TextColumn("{task.fields[status]}"))
+    with Progress(*columns, console=err, transient=False, disable=load is not None) as bar:
+        task = bar.add_task("learn", total=cfg.timesteps, status="")
+
+        def progress(done: int, total: int, status: str) -> None:
+            bar.update(task, completed=done, total=total, status=status)
+
+        result = run_learn(wc, cfg, ckpt, load=load, init_from=init_from, resume=resume, force=force,
+                           progress=progress, tensorboard=tensorboard)
+    write_run(run, cell_to_yaml_dict(wc.cell), result.trajectory, result.metrics, extra_dirs={"policy": result.bundle_dir},
+              setup=wc.setup)
+    if load is None:
+        shutil.rmtree(ckpt, ignore_errors=True)
+    print_metrics(result.metrics)
+    tr = result.train
+    if load is None:
+        out.print(f"trained {tr['timesteps']} steps in {tr['wall_s']:.0f} s ({tr['steps_per_s']:.0f} steps/s), "
+                  f"best at step {tr['best_step']}")
+    out.print(f"run folder: {run}")
+    exit_if_seams_failed(result.gates, result.metrics)
