@@ -19,9 +19,20 @@ import dataclasses
 from dataclasses import dataclass
 from typing import Callable
 
+import numpy as np
+
 LIMIT_RTOL = 1e-6  # relative slack on the joint limits (floating point)
 TRACK_MEAN_MM = 0.3  # verify: mean tracking error of the program against the checked path
 TRACK_MAX_MM = 0.5  # verify: max tracking error (or the cell's position tolerance, if smaller)
+
+
+def stats(x: np.ndarray, scale: float) -> dict | None:
+    """mean / p95 / max of x in units of `scale` (None for no samples): the metrics.json form."""
+    x = np.asarray(x) / scale
+    if x.size == 0:
+        return None
+    return {"mean": round(float(x.mean()), 4), "p95": round(float(np.percentile(x, 95)), 4), "max": round(float(x.max()), 4)}
+
 
 PLAN = ("tracking", "axis", "collisions", "clearance", "joint_limits", "wrist", "all_seams_ok")
 CHECK = ("speed", "collisions", "clearance", "joint_limits", "joint_dynamics", "wrist", "tracking", "axis",

@@ -13,6 +13,28 @@ ROOT = Path(__file__).resolve().parents[1]
 MAX_LINES = 500
 RUN_FILES = ("cell.yaml", "trajectory.npz", "metrics.json", "export.json", "verify.json", "report.html")
 LIBRARY_ROOMS = {"pybullet": "seamgen.sim", "fcl": "seamgen.collision"}
+BASE = {"errors", "units", "files"}  # every room may use these
+# who may import whom (docs/architecture.md): a directed acyclic graph, lower rooms first
+ROOMS = {
+    "errors": set(), "units": set(), "files": set(), "gates": set(), "geometry": set(),
+    "cell": {"geometry"},
+    "robots": {"cell", "geometry"},
+    "collision": {"cell", "robots"},
+    "sim": {"collision", "robots"},
+    "motion": {"geometry"},
+    "place": {"collision", "geometry", "robots"},
+    "workcell": {"cell", "collision", "geometry", "place", "robots"},
+    "runfolder": {"motion", "workcell"},
+    "plan": {"collision", "gates", "geometry"},
+    "rl": {"collision", "geometry", "plan", "sim"},
+    "check": {"collision", "gates", "geometry", "motion"},
+    "program": {"geometry", "motion"},
+    "verify": {"check", "collision", "gates", "geometry", "motion", "program", "robots"},
+    "report": {"check", "collision", "motion", "runfolder"},
+    "regress": {"check", "program", "rl", "runfolder", "verify", "workcell"},
+    "cli": {"cell", "check", "place", "plan", "program", "regress", "report", "rl", "robots", "runfolder", "verify",
+            "workcell"},
+}
 
 
 def modules(root: Path) -> list[Path]:
@@ -78,6 +100,51 @@ def run_files_named(root: Path) -> list[str]:
     return out
 
 
+def room_of(module: str) -> str:
+    parts = module.split(".")
+    return parts[1] if len(parts) > 1 else parts[0]
+
+
+def room_imports(root: Path) -> list[str]:
+    """Imports of one room by another that ROOMS does not allow (imports under
+    `if TYPE_CHECKING:` are types only and do not count)."""
+    out = []
+    for p in modules(root):
+        me = room_of(module_name(p, root))
+        tree = parse(p)
+        typing_only = {id(m) for n in ast.walk(tree) if isinstance(n, ast.If)
+                       and getattr(n.test, "id", "") == "TYPE_CHECKING" for m in ast.walk(n)}
+        for n in ast.walk(tree):
+            if id(n) in typing_only or not isinstance(n, ast.ImportFrom) or not (n.module or "").startswith("seamgen."):
+                continue
+            other = room_of(n.module)
+            if other != me and other not in BASE and other not in ROOMS.get(me, set()):
+                out.append(f"{p.relative_to(root)}:{n.lineno}: {me} -> {other}")
+    return out
+
+
+def test_the_room_graph_has_no_cycle():
+    seen, done = set(), set()
+
+    def visit(r, path):
+        assert r not in seen or r in done, f"cycle: {' -> '.join(path + [r])}"
+        if r in done:
+            return
+        seen.add(r)
+        for o in ROOMS[r]:
+            visit(o, path + [r])
+        done.add(r)
+
+    for r in ROOMS:
+        visit(r, [])
+
+
+def test_each_room_imports_only_the_rooms_below_it():
+    assert room_imports(ROOT) == []
+    rooms = {room_of(module_name(p, ROOT)) for p in modules(ROOT)} - {"seamgen"}
+    assert rooms <= set(ROOMS), f"rooms missing from ROOMS: {sorted(rooms - set(ROOMS))}"
+
+
 def test_the_walk_sees_the_package():
     names = {module_name(p, ROOT) for p in modules(ROOT)}
     assert {"seamgen.runfolder", "seamgen.check", "seamgen.verify", "seamgen.sim.bullet"} <= names
@@ -109,12 +176,15 @@ def test_each_rule_catches_a_planted_breach(tmp_path):
         "import fcl\n"
         "from pybullet import connect\n"
         "from seamgen.sim.bullet import _quat\n"
+        "from seamgen.report import data\n"
         'P = run / "metrics.json"\n'
         'Q = "a message about metrics.json is fine"\n'
         + "x = 1\n" * MAX_LINES)
     (pkg / "fine.py").write_text('"""Long for a reason.\n\nSize: one table."""\n' + "x = 1\n" * MAX_LINES)
-    assert oversized(tmp_path) == [f"seamgen/check/planted.py ({MAX_LINES + 6} lines)"]
+    assert oversized(tmp_path) == [f"seamgen/check/planted.py ({MAX_LINES + 7} lines)"]
     assert private_imports(tmp_path) == ["seamgen/check/planted.py:4: seamgen.sim.bullet._quat"]
     assert library_outside_its_room(tmp_path, "fcl") == ["seamgen/check/planted.py:2"]
     assert library_outside_its_room(tmp_path, "pybullet") == ["seamgen/check/planted.py:3"]
-    assert run_files_named(tmp_path) == ["seamgen/check/planted.py:5: 'metrics.json'"]
+    assert run_files_named(tmp_path) == ["seamgen/check/planted.py:6: 'metrics.json'"]
+    assert room_imports(tmp_path) == ["seamgen/check/planted.py:4: check -> sim",
+                                      "seamgen/check/planted.py:5: check -> report"]

@@ -13,7 +13,7 @@ from seamgen.gates import LIMIT_RTOL
 from seamgen.geometry.rotations import angle_between
 from seamgen.motion.timing import Limits
 from seamgen.motion.trajectory import Trajectory
-from seamgen.plan.evaluate import stats
+from seamgen.gates import stats
 from seamgen.units import DEG, MM
 
 

@@ -20,10 +20,14 @@ planner's free-space test (seamgen.collision.freespace) uses the same bound and 
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from seamgen.collision.scene import CUTOFF_M
-from seamgen.motion.trajectory import Trajectory
+
+if TYPE_CHECKING:  # a type only: collision does not depend on motion
+    from seamgen.motion.trajectory import Trajectory
 
 SELF_EXACT_M = 0.05  # link pairs whose bounding spheres are closer than this get an exact FCL distance
 INIT_STEP_M = 0.01  # first evaluations: every 10 mm of bounded motion (at most every INIT_MAX_SAMPLES)

@@ -8,14 +8,17 @@ y axis, x = seam tangent, TCP = surface point + standoff · normal."""
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import trimesh
 
-from seamgen.cell.load import SeamPolyline
 from seamgen.errors import SeamError
 from seamgen.geometry.rotations import arclength, axis_angle_matrix, transform_points, unit
 from seamgen.units import DEG, MM
+
+if TYPE_CHECKING:  # a type only: geometry does not depend on the cell loaders
+    from seamgen.cell.load import SeamPolyline
 
 # Faces whose plane lies this far in front of the seam point still count for its normal
 # (the point sits on the surface to within float noise of the mesh).

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from seamgen.gates import PLAN, Tolerances
+from seamgen.gates import PLAN, Tolerances, stats
 from seamgen.gates import gates as gate_table
 from seamgen.geometry.rotations import angle_between
 from seamgen.geometry.seam import SeamLeg
@@ -82,14 +82,6 @@ def first_failure(ev: PathEval, wc) -> tuple[int, str] | None:
         if ev.wrist[i] < pl.wrist_min_deg * DEG:
             return i, f"{s}: wrist {ev.wrist[i] / DEG:.1f} deg from singular (min {pl.wrist_min_deg:g} deg)"
     return None
-
-
-def stats(x: np.ndarray, scale: float) -> dict | None:
-    """mean / p95 / max of x in units of `scale` (None for no samples): the metrics.json form."""
-    x = np.asarray(x) / scale
-    if x.size == 0:
-        return None
-    return {"mean": round(float(x.mean()), 4), "p95": round(float(np.percentile(x, 95)), 4), "max": round(float(x.max()), 4)}
 
 
 def metrics(wc, evals: list[PathEval], planner: str, reasons: dict[str, str]) -> dict:

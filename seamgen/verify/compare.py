@@ -145,7 +145,7 @@ def compare(image: ProgramImage, wc, reference: Trajectory, interp: Interpretati
     from seamgen.check import CUTOFF_M, check_collisions, check_samples, spans
     from seamgen.collision.scene import CollisionScene
     from seamgen.motion.timing import Limits
-    from seamgen.plan.evaluate import stats
+    from seamgen.gates import stats
 
     proc, mot = wc.cell.process, wc.cell.motion
     tol = Tolerances.from_cell(wc.cell).against_path()
