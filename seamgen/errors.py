@@ -1,5 +1,6 @@
 """Error types. Every user-facing failure is a SeamgenError: the CLI prints it as one line
-on stderr and exits 2 (bad input) without a traceback."""
+on stderr, without a traceback, and exits with its `exit_code`: 2 for bad input (the
+default), 1 for a failed quality gate (e.g. PlacementError, a MotionError)."""
 
 from __future__ import annotations
 
