@@ -120,7 +120,7 @@ def test_points_per_metre_reported_and_far_below_dense(krl, motion):
 
 def test_status_turn_consistent_with_joints(krl, motion):
     """S and T of every E6POS re-derived from the joint solution of that point (by the
-    FORMATS.md rules, independently of kuka_status_turn), and the joints reach the pose."""
+    rules of docs/formats/krl.md and rapid.md, independently of kuka_status_turn), and the joints reach the pose."""
     folder, _ = krl
     ml, traj, wc = motion
     chain = wc.chain

@@ -176,7 +176,7 @@ def test_image_reproduces_the_motion_list(door_text, motion):
 
 
 def test_confdata_rule_examples(motion):
-    """Configurations.abb by the FORMATS.md rule on the KR 16 of the door cell: quadrants of
+    """Configurations.abb by the confdata rule of docs/formats/rapid.md on the KR 16 of the door cell: quadrants of
     A1/A4/A6, wrist behind A1 (4), behind the lower arm (2), A5 < 0 (1)."""
     _, traj, wc = motion
     cfg = Configurations(wc.chain)

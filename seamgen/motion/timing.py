@@ -14,7 +14,7 @@ Cartesian passes (approach + seam + retreat) with TOPP-RA
   of the original, the path jerk is bounded by (max s̈ - min s̈) / w, and a constant speed
   stays exactly constant. w starts at max_j 2 a_j / j_j.
 * TOPP-RA enforces its limits only at gridpoints and the filter mixes neighbouring states
-  (PITFALLS.md: sampled accelerations up to 1.28x the limit), so the result is evaluated at a
+  (sampled accelerations were measured up to 1.28x the limit), so the result is evaluated at a
   third of the interpolation cycle and, while a limit is exceeded, the velocity /
   acceleration limits given to TOPP-RA are tightened or the window widened, and it is solved
   again (`MAX_ROUNDS`).

@@ -1,4 +1,4 @@
-"""Robot programs from a checked run: the controller-neutral motion list (motion), point
+"""Robot programs from a checked run: the controller-neutral motion list (motionlist), point
 reduction (reduce), the shared formatting core (fmt), configuration labels (config), the
 post-processors (krl, rapid, urscript, csvout: each render / parse / format / image, see
 image.py) and what a program means once read back (image)."""

@@ -2,13 +2,15 @@
 a Cartesian target means. KUKA Status/Turn (E6POS S, T) and ABB confdata (cf1, cf4, cf6,
 cfx). Exporters write them from the checked joint solution; `seamgen verify` picks the IK
 solution whose label matches. This module is the one place to correct a convention.
-Facts: /work/shared/design/FORMATS.md."""
+The conventions as written: docs/formats/krl.md (Status and Turn) and docs/formats/rapid.md
+(confdata)."""
 
 from __future__ import annotations
 
 import numpy as np
 
 from seamgen.geometry.rotations import invert
+from seamgen.units import to_deg
 
 
 ZERO_RAD = 1e-6  # an angle this close to a label boundary counts as on it: below the 1e-4 deg a program writes
@@ -31,9 +33,9 @@ def kuka_status_turn(q, wrist_x_a1: float, phi_a3: float) -> tuple[int, int]:
     bit 2: 1 when A5 is in [-180 deg, 0) or >= 180 deg.
     T bit i: 1 when joint i+1 < 0 (A1 -> bit 0 ... A6 -> bit 5).
     Values within ZERO_RAD / ZERO_M of a boundary count as on it.
-    See /work/shared/design/FORMATS.md; this is the one place to correct the convention."""
+    See docs/formats/krl.md (Status and Turn); this is the one place to correct the convention."""
     q = _snap(q, ZERO_RAD)
-    a5 = float(np.degrees(q[4]))
+    a5 = float(to_deg(q[4]))
     above = float(_snap(q[2] - phi_a3, ZERO_RAD)) >= 0
     s = (1 if float(_snap(wrist_x_a1, ZERO_M)) < 0 else 0) | (2 if above else 0) | (4 if (-180.0 <= a5 < 0.0 or a5 >= 180.0) else 0)
     t = 0

@@ -20,9 +20,10 @@ import numpy as np
 
 from seamgen.errors import ProgramError
 from seamgen.motion.trajectory import Trajectory
-from seamgen.program.fmt import ang, frame_values, matrix_from_abc, num, pos
+from seamgen.program.fmt import ang, frame_matrix, frame_values, num, pos
 from seamgen.program.image import GunSwitch, ProgramImage, Step
 from seamgen.program.motionlist import Lin, MotionList, Ptp
+from seamgen.units import from_deg, from_mm, from_ms, to_mm
 
 POSE = ("x_mm", "y_mm", "z_mm", "a_deg", "b_deg", "c_deg")
 FRAMES = ("tool", "base", "robroot")
@@ -82,8 +83,8 @@ def _points(ml: MotionList) -> Table:
             cart = [""] * 8
         lin = isinstance(m, Lin)
         return [seam, str(i), "LIN" if lin else "PTP", *cart, *[ang(v) for v in m.q],
-                num(m.speed_m_s * 1000, 1) if lin else "", "" if lin else vel,
-                num(m.approx_m * 1000, 3) if lin else "", gun, delay, num(m.t, 3)]
+                num(to_mm(m.speed_m_s), 1) if lin else "", "" if lin else vel,
+                num(to_mm(m.approx_m), 3) if lin else "", gun, delay, num(m.t, 3)]
 
     home = lambda i: ["", str(i), "PTP", *[""] * 8, *[ang(v) for v in ml.home], "", vel, "", "", "", ""]  # noqa: E731
     rows = [home(0)]
@@ -127,7 +128,7 @@ def _trajectory_tables(ml: MotionList, traj: Trajectory) -> list[Table]:
     rows = []
     for k in range(traj.n_samples):
         x, y, z, a, b, c = frame_values(body_T_world @ traj.tcp[k])
-        rows.append([num(traj.t[k], 3), pos(x), pos(y), pos(z), ang(a), ang(b), ang(c), num(speed[k] * 1000, 2),
+        rows.append([num(traj.t[k], 3), pos(x), pos(y), pos(z), ang(a), ang(b), ang(c), num(to_mm(speed[k]), 2),
                      "1" if traj.gun[k] else "0", kinds[k], names[k], "1" if k in kept else "0"])
     return [joints, _table("path.csv", head, rows)]
 
@@ -323,14 +324,6 @@ def parse(files: dict[str, str]) -> Doc:
 
 
 # -- image: Doc -> ProgramImage --------------------------------------------------------------
-def _pose(vals) -> np.ndarray:
-    """4x4 of (x, y, z mm, a, b, c deg)."""
-    T = np.eye(4)
-    T[:3, :3] = matrix_from_abc(*np.radians(vals[3:6]))
-    T[:3, 3] = np.asarray(vals[:3], float) / 1000.0
-    return T
-
-
 def image(doc: Doc) -> ProgramImage:
     """points.csv as steps (LIN: the pose; PTP: the joints, or the pose + s/t when the
     joints are empty), the gun switches of its gun/gun_delay_ms columns, tool/base/robroot
@@ -345,7 +338,7 @@ def image(doc: Doc) -> ProgramImage:
     frames = {}
     for i in range(len(frs.rows)):
         r = _Row(frs, i)
-        frames[r.s("frame")] = _pose(r.group(POSE, "pose"))
+        frames[r.s("frame")] = frame_matrix(*r.group(POSE, "pose"))
     jc = _joint_cols(pts, "deg")
     steps, guns, qs, times = [], [], [], []
     for i in range(len(pts.rows)):
@@ -355,18 +348,18 @@ def image(doc: Doc) -> ProgramImage:
         joints = r.group(jc, "joints")
         st = r.group(("s", "t"), "configuration")
         config = None if st is None else (int(r.s("s")), int(r.s("t")))
-        q = None if joints is None else np.radians(joints)
+        q = None if joints is None else from_deg(joints)
         if r.s("type") == "LIN":
-            steps.append(Step(pts.file, line, "lin", pose=_pose(pose), config=config,
-                              speed_m_s=r.f("speed_mm_s") / 1000.0, approx_m=r.f("approx_mm") / 1000.0))
+            steps.append(Step(pts.file, line, "lin", pose=frame_matrix(*pose), config=config,
+                              speed_m_s=from_mm(r.f("speed_mm_s")), approx_m=from_mm(r.f("approx_mm"))))
         elif q is not None:
             steps.append(Step(pts.file, line, "ptp", q=q, vel_scale=r.f("vel_ptp_pct") / 100.0))
         else:
-            steps.append(Step(pts.file, line, "ptp", pose=_pose(pose), config=config,
+            steps.append(Step(pts.file, line, "ptp", pose=frame_matrix(*pose), config=config,
                               vel_scale=r.f("vel_ptp_pct") / 100.0))
         qs.append(q)
         times.append(r.f("t_s"))
         if r.s("gun"):
-            guns.append(GunSwitch(pts.file, line, r.s("gun") == "on", len(steps) - 1, r.f("gun_delay_ms") / 1000.0))
+            guns.append(GunSwitch(pts.file, line, r.s("gun") == "on", len(steps) - 1, from_ms(r.f("gun_delay_ms"))))
     return ProgramImage("csv", frames["tool"], frames["base"], frames["robroot"], "kuka", tuple(steps), tuple(guns),
                         {"q": qs, "t_s": times, "seam": [r[pts.col("seam")] for r in pts.rows]})

@@ -10,6 +10,7 @@ import re
 import numpy as np
 
 from seamgen.geometry.rotations import matrix_rpy, rpy_matrix
+from seamgen.units import from_deg, from_mm, to_deg, to_mm
 
 MAX_NAME = 24  # KRL: file name = DEF name = DEFDAT name, at most 24 characters
 POS_DIGITS = 3  # mm
@@ -35,12 +36,12 @@ def num(x: float, digits: int = POS_DIGITS) -> str:
 
 def pos(x_m: float) -> str:
     """Metres -> millimetres, POS_DIGITS decimals."""
-    return num(x_m * 1000.0, POS_DIGITS)
+    return num(to_mm(x_m), POS_DIGITS)
 
 
 def ang(x_rad: float) -> str:
     """Radians -> degrees, ANGLE_DIGITS decimals."""
-    return num(math.degrees(x_rad), ANGLE_DIGITS)
+    return num(to_deg(float(x_rad)), ANGLE_DIGITS)
 
 
 def sanitize_name(raw: str, prefix: str = "P", max_len: int = MAX_NAME) -> str:
@@ -89,3 +90,12 @@ def frame_values(T) -> tuple[float, float, float, float, float, float]:
     T = np.asarray(T, float)
     a, b, c = abc_from_matrix(T[:3, :3])
     return float(T[0, 3]), float(T[1, 3]), float(T[2, 3]), a, b, c
+
+
+def frame_matrix(x_mm: float, y_mm: float, z_mm: float, a_deg: float, b_deg: float, c_deg: float) -> np.ndarray:
+    """The 4x4 pose (m) of a frame written as X, Y, Z (mm), A, B, C (deg): the inverse of
+    frame_values in program units."""
+    T = np.eye(4)
+    T[:3, :3] = matrix_from_abc(*from_deg([a_deg, b_deg, c_deg]))
+    T[:3, 3] = from_mm(np.array([x_mm, y_mm, z_mm]))
+    return T

@@ -1,6 +1,6 @@
 """One lark grammar of an emitted program subset, with syntax errors turned into one-line
 ProgramErrors naming FILE:LINE (shared by the RAPID and URScript parsers; KRL has its own
-multi-start grammar in krl.py)."""
+multi-start grammar in krl/parse.py)."""
 
 from __future__ import annotations
 

@@ -2,8 +2,9 @@
 moves, LIN Cartesian poses (reduced, with speed and approximation) while sealing, gun
 on/off events tied to path positions, and the tool and base frames the poses refer to.
 
-Every post-processor (seamgen.program.krl, .csvout) formats this list; nothing here is
-controller syntax; configuration labels (KUKA S/T, ABB confdata) live in seamgen.program.config."""
+Every post-processor (seamgen.program.krl, .rapid, .urscript, .csvout) formats this list;
+nothing here is controller syntax; configuration labels (KUKA S/T, ABB confdata) live in
+seamgen.program.config."""
 
 from __future__ import annotations
 
@@ -18,9 +19,10 @@ from seamgen.motion.timing import Limits
 from seamgen.motion.trajectory import Trajectory
 from seamgen.program.config import Configurations, kuka_status_turn  # noqa: F401 (kuka_status_turn re-exported)
 from seamgen.program.reduce import blend_distance, reduce_poses
-from seamgen.units import DEG, MM
+from seamgen.units import DEG, MM, to_ms
 
-TOL_POS_MM = 0.3  # default: the controller's interpolation stays this close to the checked path
+# the export tolerances' defaults, defined here only (the defaults of `seamgen export --tol-mm / --tol-deg`)
+TOL_POS_MM = 0.3  # the controller's interpolation stays this close to the checked path
 TOL_ANG_DEG = 0.5
 REDUCTION_BUDGET = 0.8  # share of the tolerances the point reduction may use; the rest is for C_DIS
 REST_QD = 1e-4  # rad/s: a PTP sample this slow (inside the leg) is a via point the robot stops at
@@ -256,7 +258,7 @@ def build_motion_list(run: str | Path, tol_pos_mm: float = TOL_POS_MM, tol_ang_d
         for on, ks, ts in ((True, on_k, ons), (False, off_k, offs)):
             for kk, tt in zip(ks, ts):
                 j = int(np.flatnonzero(keep == kk)[0])  # the LIN that starts at kept point j
-                guns.append(GunEvent(on, first_lin + j, round((tt - traj.t[idx[kk]]) * 1000.0, 1), float(tt)))
+                guns.append(GunEvent(on, first_lin + j, round(to_ms(tt - traj.t[idx[kk]]), 1), float(tt)))
         p = pose_b[idx, :3, 3]
         step = np.linalg.norm(np.diff(p, axis=0), axis=1)
         seal = np.asarray(traj.leg_roles, dtype=str)[traj.leg[idx]] == "seal"

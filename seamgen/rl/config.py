@@ -31,8 +31,8 @@ class RewardWeights(_Frozen):
 
 
 class ActionScales(_Frozen):
-    """What one unit of action means. Scaled to what a seam needs (PITFALLS: the joint limits
-    are 5-30x too coarse), not to the robot's limits."""
+    """What one unit of action means. Scaled to what a seam needs (the joint limits are
+    5-30x too coarse for a seam's 0.1 m/s and 0.2 rad/s), not to the robot's limits."""
 
     joint_rad_s: float = 0.25  # joint action: joint velocity per unit
     twist_lin_m_s: float = 0.15  # cartesian action: TCP velocity per unit (1.5x a 100 mm/s seam)
@@ -61,7 +61,7 @@ class EnvConfig(_Frozen):
 
 
 class PPOConfig(_Frozen):
-    """Defaults measured in the prototype on a KR 16 (PITFALLS.md, Learning)."""
+    """Defaults measured in the prototype on a KR 16 (docs/learn.md, "Training")."""
 
     n_envs: int = Field(4, ge=1)
     n_steps: int = Field(512, ge=8)  # per env: 512 beat 128 and 2048

@@ -1,6 +1,6 @@
 """PPO training of the moving-target agent, and `learn`: train (or load) then roll out.
 
-Set-up (PITFALLS.md, Learning): SB3 PPO on `DummyVecEnv` (several envs in one process, one
+Set-up (docs/learn.md): SB3 PPO on `DummyVecEnv` (several envs in one process, one
 torch thread) wrapped in `VecNormalize`. A callback evaluates the deterministic policy
 every `eval_every` steps on every leg and keeps the best checkpoint by return, writes a
 resumable checkpoint every `checkpoint_every` steps, logs each reward term and reports
