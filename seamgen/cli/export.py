@@ -34,13 +34,22 @@ def export(
     inline_forms: bool = typer.Option(False, "--inline-forms", help="KRL: pendant-editable inline forms"),
 ):
     """Write the robot program of a checked run (PTP free moves, reduced LIN passes, gun
-    triggers); the folder is replaced as a whole."""
+    triggers); the folder is replaced as a whole. A run that `seamgen plan` or `learn` left
+    untimed is checked first, as `seamgen check` would."""
+    from seamgen import runfolder
     from seamgen.program import export_program
 
     options = {"inline_forms": True} if inline_forms else {}
     if inline_forms and fmt.value != "krl":
         raise SeamgenError("--inline-forms applies to --format krl only", "--inline-forms")
-    folder, files, st = export_program(run, fmt.value, out_dir, tol_mm, tol_deg, name, **options)
+    run_dir = runfolder.resolve_run(run)
+    if not runfolder.is_checked(runfolder.read_metrics(run_dir, required=False)):
+        from seamgen.check import check_run
+        from seamgen.cli.check import print_check
+
+        line("the run is not timed yet: checking it first (as `seamgen check` does)")
+        print_check(check_run(run_dir)[0].metrics)
+    folder, files, st = export_program(run_dir, fmt.value, out_dir, tol_mm, tol_deg, name, **options)
     t = metric_table(f"export {fmt.value}")
     t.add_row("LIN points", f"{st['lin_points']} for {st['lin_length_m'] * 1000:.0f} mm: {st['points_per_m']:g} /m "
               f"(dense {st['dense_points_per_m']:g} /m)")
