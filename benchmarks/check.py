@@ -26,7 +26,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-import trimesh
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -72,9 +71,9 @@ def synthetic(quick: bool) -> dict:
         check_s = time.perf_counter() - t0
         m = result.metrics
         traj = result.trajectory
-        from seamgen.collision.scene import CollisionScene
+        from seamgen.collision.scene import CUTOFF_M, CollisionScene
 
-        scene = CollisionScene(wc.chain, wc.body, wc.cell.tool, cutoff=0.1)
+        scene = CollisionScene(wc.chain, wc.body, wc.cell.tool, cutoff=CUTOFF_M)
         parts = scene.parts
         arm = [k for k, p in enumerate(parts) if p.name != "nozzle"]
         noz = [k for k, p in enumerate(parts) if p.name == "nozzle"]

@@ -9,7 +9,7 @@ import math
 
 import numpy as np
 import pytest
-from conftest import run_cli
+from conftest import export_to
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
@@ -113,8 +113,7 @@ def test_without_trajectory_points_and_frames(ml):
 def door(checked_run, tmp_path_factory):
     run = checked_run("door_inner")
     out = tmp_path_factory.mktemp("csv") / "csv"
-    code, _, err = run_cli(["export", run, "--format", "csv", "--out", out])
-    assert code == 0, err
+    export_to(run, "csv", out)
     files = {p.name: p.read_text() for p in out.iterdir() if p.suffix == ".csv"}
     return run, files
 

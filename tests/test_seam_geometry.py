@@ -11,7 +11,6 @@ import trimesh
 from seamgen.cell.load import SeamPolyline, load_seams
 from seamgen.cell.models import Process
 from seamgen.geometry.seam import build_legs, split_corners
-from seamgen.units import MM
 
 
 def _poly(pts_m, normals=None):

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import run_cli
+from conftest import export_to, run_cli
 
 from seamgen.program import FORMATS, MODULES
 from seamgen.program.fmt import matrix_from_abc
@@ -35,9 +35,7 @@ def door_run(checked_run):
 def door_krl(door_run, tmp_path_factory):
     """The KRL export of the checked door_inner run (read-only: copy before editing)."""
     out = tmp_path_factory.mktemp("door-krl") / "krl"
-    code, _, err = run_cli(["export", door_run, "--format", "krl", "--out", out])
-    assert code == 0, err
-    return out
+    return export_to(door_run, "krl", out)
 
 
 def copy_program(src: Path, dst: Path) -> Path:
@@ -235,8 +233,7 @@ def test_every_format_verifies(fmt, door_run, door_krl, tmp_path, capsys):
         assert str(door_run) in out  # the run export.json names
     else:
         prog = tmp_path / fmt
-        code, _, err = run_cli(["export", door_run, "--format", fmt, "--out", prog], capsys)
-        assert code == 0, err
+        export_to(door_run, fmt, prog, capsys)
         first = sorted(p for p in prog.iterdir() if p.suffix in SUFFIXES[fmt])[0]
         code, out, err = verify(first, capsys, "--run", door_run)
     assert code == 0, f"{fmt}: {err}"
@@ -256,8 +253,7 @@ def test_every_format_verifies(fmt, door_run, door_krl, tmp_path, capsys):
 def test_other_cells_krl_verify(cell, checked_run, tmp_path, capsys):
     run = checked_run(cell)
     out_dir = tmp_path / "krl"
-    code, _, err = run_cli(["export", run, "--format", "krl", "--out", out_dir], capsys)
-    assert code == 0, err
+    export_to(run, "krl", out_dir, capsys)
     code, out, err = verify(out_dir, capsys)
     assert code == 0, f"{cell}: {err}"
     m = json.loads((out_dir / "verify.json").read_text())["metrics"]
@@ -535,8 +531,7 @@ def test_rapid_confdata_is_checked_at_the_blended_target(cell, checked_run, tmp_
     reader_or_skip("rapid")
     run = checked_run(cell)
     out_dir = tmp_path / "rapid"
-    code, _, err = run_cli(["export", run, "--format", "rapid", "--out", out_dir], capsys)
-    assert code == 0, err
+    export_to(run, "rapid", out_dir, capsys)
     code, _, err = verify(out_dir, capsys)
     assert code == 0, f"{cell}: {err}"
     res = verify_program(out_dir, write=False)

@@ -11,7 +11,6 @@ Exit code 1 if anything fails.
 import os
 import sys
 
-import numpy as np
 import trimesh
 
 TOOLS = os.path.dirname(os.path.abspath(__file__))

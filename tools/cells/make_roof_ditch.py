@@ -24,7 +24,6 @@ import os
 import sys
 
 import numpy as np
-import trimesh
 
 TOOLS = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, TOOLS)
