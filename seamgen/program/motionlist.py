@@ -180,7 +180,6 @@ def build_motion_list(run: str | Path, tol_pos_mm: float = TOL_POS_MM, tol_ang_d
     Returns (MotionList, Trajectory, Workcell)."""
     from seamgen import runfolder
 
-    run = runfolder.resolve_run(run)
     wc = runfolder.load_workcell(run)
     traj = runfolder.load_trajectory(run)
     if tol_pos_mm <= 0 or tol_ang_deg <= 0:
