@@ -128,13 +128,9 @@ def covering_spheres(vertices: np.ndarray, cell: float) -> tuple[np.ndarray, np.
         except (OSError, KeyError, ValueError):
             _SPHERE_CACHE[key] = _covering_spheres(V, cell)
             try:
-                import io as _io
+                from seamgen.files import atomic_write_bytes, npz_bytes
 
-                from seamgen.files import atomic_write_bytes
-
-                buf = _io.BytesIO()
-                np.savez(buf, C=_SPHERE_CACHE[key][0], r=_SPHERE_CACHE[key][1])
-                atomic_write_bytes(path, buf.getvalue())
+                atomic_write_bytes(path, npz_bytes({"C": _SPHERE_CACHE[key][0], "r": _SPHERE_CACHE[key][1]}))
             except OSError:  # a read-only home is fine: the cache is an optimisation
                 pass
     C, r = _SPHERE_CACHE[key]
