@@ -70,7 +70,11 @@ def place_body(chain, mesh_body, seams, cell, constraints: Constraints = Constra
     if require and bad:
         named = ", ".join(f"{r['leg']} s = {r['s_mm']:.0f} mm ({r['reason']})" for r in bad[:MAX_NAMED])
         more = f" and {len(bad) - MAX_NAMED} more" if len(bad) > MAX_NAMED else ""
+        hint = ""
+        if all(r["reason"] == "collision" for r in bad):
+            hint = ("; every pose that reaches them brings the arm, gun or nozzle into the body: the tool may "
+                    "need another shape (give the cell's tool with `seamgen place --template CELL` or a cell file)")
         raise PlacementError(f"no placement lets robot {chain.robot.name!r} reach every seam sample: "
                              f"{len(bad)} of {len(setup.placement.samples)} scored samples are not reached at the best "
-                             f"one (score {setup.placement.score:.2f}): {named}{more}", "seams")
+                             f"one (score {setup.placement.score:.2f}): {named}{more}{hint}", "seams")
     return setup
