@@ -9,6 +9,7 @@ import json
 import numpy as np
 import pytest
 import trimesh
+import yaml
 
 from conftest import ROOT, run_cli, write_seam
 
@@ -52,10 +53,12 @@ def bare_panel(d, up: str, units: str):
 def test_place_learn_export_verify_on_a_bare_body(tmp_path, capsys, up, units):
     body, seam = bare_panel(tmp_path, up, units)
     cell, run = tmp_path / "cell.yaml", tmp_path / "run"
-    code, out, err = run_cli(["place", body, seam, "--out", cell, "--map", tmp_path / "map.json"], capsys)
+    up_option = ["--up", "y"] if up == "y" else []  # stand the y-up model the way it was drawn
+    code, out, err = run_cli(["place", body, seam, "--out", cell, "--map", tmp_path / "map.json", *up_option], capsys)
     assert code == 0, err
     placed = cell.read_text()
     assert f"units: {units}" in placed and "home_deg:" in placed
+    assert yaml.safe_load(placed)["body"]["rpy_deg"][:2] == [90.0 if up == "y" else 0.0, 0.0]
     reach = json.loads((tmp_path / "map.json").read_text())
     assert all(r["reachable"] for r in reach["samples"])
     code, out, err = run_cli(["learn", "--cell", cell, "--init-from", POLICY, "--timesteps", 512, "--seed", 0,

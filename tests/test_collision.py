@@ -178,6 +178,11 @@ def test_nozzle_tip_5mm_above_plate(chain):
     c = scene.clearance(HOME, cutoff=0.05)
     assert c.distance == 0.05 and c.link is None and c.point_body is None
     assert c.nozzle_distance == pytest.approx(0.005, abs=1e-4)
+    # the planners' boolean test: the nozzle 5 mm away keeps a 3 mm margin, not a 7 mm one
+    # (the PTP free-space test asks the nozzle for PTP_MARGIN_M, so it cannot graze the body
+    # between two checked points)
+    assert scene.within(HOME[None], 0.05)[0] and scene.within(HOME[None], 0.05, nozzle_margin=0.003)[0]
+    assert not scene.within(HOME[None], 0.05, nozzle_margin=0.007)[0]
 
 
 def test_penetration_names_the_link(chain):

@@ -10,6 +10,10 @@ import typer
 
 from seamgen.cli.show import metric_table, out
 
+# roll, pitch (deg) that turn the named model axis to the world's +z
+UP_RPY_DEG = {"z": (0.0, 0.0), "y": (90.0, 0.0), "x": (0.0, -90.0), "-z": (180.0, 0.0), "-y": (-90.0, 0.0),
+              "-x": (0.0, 90.0)}
+
 
 def place(
     body: Path = typer.Argument(..., help="Body mesh (STL/OBJ/PLY; mm, or m detected by its size)"),
@@ -22,6 +26,7 @@ def place(
     riser: Optional[float] = typer.Option(None, "--riser", help="Robot base height above the world origin, mm (a riser or track; default: the template's base)"),
     keep_out: List[str] = typer.Option([], "--keep-out", help="Body-frame box x0,y0,z0,x1,y1,z1 in mm where the robot may not stand (repeatable)"),
     map_file: Optional[Path] = typer.Option(None, "--map", help="Write the reach map (per seam sample: reachable, why not, margins) as JSON"),
+    up: Optional[str] = typer.Option(None, "--up", help="The model axis that points up in the cell: z, y, x, -z, -y or -x (default: the template's roll and pitch, else z)"),
 ):
     """Place the robot for a bare body: side from the seam normals, distance and height by a
     reach score; choose a clear home; write an editable cell file and print what binds."""
@@ -47,6 +52,11 @@ def place(
         cell = Cell(**fields)
     if robot is not None:
         cell = cell.model_copy(update={"robot": robot})
+    if up is not None:
+        if up not in UP_RPY_DEG:
+            raise CellError(f"--up {up!r}: one of {', '.join(UP_RPY_DEG)}", "--up")
+        roll, pitch = UP_RPY_DEG[up]
+        cell = cell.model_copy(update={"body": cell.body.model_copy(update={"rpy_deg": (roll, pitch, 0.0)})})
     if riser is not None:
         cell = cell.model_copy(update={"base": Pose(xyz_mm=(0.0, 0.0, riser), rpy_deg=cell.base.rpy_deg)})
     cons = Constraints(floor_z=floor_z * MM, body_z=None if body_z is None else body_z * MM, keep_out=boxes)

@@ -1,7 +1,10 @@
 """The free-space test of the PTP planner (seamgen.motion.assembly.plan_ptp): a joint-space
 segment is free when the arm and gun keep clearance_mm + PTP_MARGIN_M from the body, the
-nozzle does not touch it and no checked link pair is in contact, checked densely enough
-along the segment by the motion bound of seamgen.collision.certify."""
+nozzle keeps PTP_MARGIN_M and no checked link pair is in contact, checked densely enough
+along the segment by the motion bound of seamgen.collision.certify: no part moves more
+than 2 PTP_MARGIN_M between checked points, so a part that keeps PTP_MARGIN_M at both ends
+of such a step cannot touch the body in between (the nozzle included: a nozzle that only
+"does not touch" at the points could graze the body between them)."""
 
 from __future__ import annotations
 
@@ -15,8 +18,8 @@ PTP_MARGIN_M = 0.005  # PTP planning keeps this much more than clearance_mm, che
 
 class FreeSpace:
     """The collision test `plan_ptp` uses: arm and gun at least clearance_mm + PTP_MARGIN_M
-    from the body (boolean FCL tests of inflated hulls), the nozzle not touching it, no
-    link pair in contact. A segment is bisected until no part moves more than
+    from the body (boolean FCL tests of inflated hulls), the nozzle at least PTP_MARGIN_M,
+    no link pair in contact. A segment is bisected until no part moves more than
     2 PTP_MARGIN_M between neighbouring checked points (MotionBound), level by level, and
     rejected at the first point that is not free."""
 
@@ -27,12 +30,13 @@ class FreeSpace:
         self._self = self_measure(scene, pairs) if pairs else None
         self.evaluations = 0
 
-    def free(self, Q, clear: float | None = None) -> np.ndarray:
+    def free(self, Q, clear: float | None = None, nozzle: float = PTP_MARGIN_M) -> np.ndarray:
         """(N,) bool: arm and gun at least `clear` (default clearance_mm + PTP_MARGIN_M) from
-        the body, no link pair in contact."""
+        the body, the nozzle at least `nozzle` (a curve into the seam passes 0: it ends at
+        the standoff), no link pair in contact."""
         Q = np.atleast_2d(Q)
         self.evaluations += len(Q)
-        ok = self.scene.within(Q, self.clear if clear is None else clear)
+        ok = self.scene.within(Q, self.clear if clear is None else clear, nozzle_margin=nozzle)
         if self._self is not None and ok.any():
             D, _ = self._self(Q[ok])
             ok[np.nonzero(ok)[0]] = D.min(axis=1) > 0

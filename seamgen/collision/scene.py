@@ -361,17 +361,17 @@ class CollisionScene:
                 ndist[i] = self._min_over([self._nozzle], LN[i], P[i], cutoff, False)[0]
         return ClearanceBatch(dist.reshape(lead), link.reshape(lead), ndist.reshape(lead))
 
-    def within(self, qs, margin: float) -> np.ndarray:
+    def within(self, qs, margin: float, nozzle_margin: float = 0.0) -> np.ndarray:
         """(N,) True where every arm part (links + gun) is at least `margin` from the body and
-        the nozzle does not touch it. Boolean FCL tests only (inflated hulls for the margin),
-        no distances: the fast filter for planners. Conservative: may say False for a part
-        slightly (< 8 % of margin) farther than margin."""
+        the nozzle at least `nozzle_margin` (default: it does not touch it). Boolean FCL tests
+        only (inflated hulls for the margins), no distances: the fast filter for planners.
+        Conservative: may say False for a part slightly (< 8 % of its margin) farther."""
         qs = np.asarray(qs, float).reshape(-1, self.chain.n)
         P = self.chain.link_poses(qs)
-        LB = self._lower_bounds(P, max(margin, 1e-6))
+        LB = self._lower_bounds(P, max(margin, nozzle_margin, 1e-6))
         ok = np.ones(len(qs), bool)
         for k, part in enumerate(self.parts):
-            m = 0.0 if part.name == "nozzle" else margin
+            m = nozzle_margin if part.name == "nozzle" else margin
             obj = self._inflated(k, m)
             for i in np.nonzero(ok & (LB[:, k] < max(m, 1e-6)))[0]:
                 T = P[i, part.parent]

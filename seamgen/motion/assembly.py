@@ -474,7 +474,7 @@ def build_program(wc, path: dict, space=None) -> Program:
             raise RunFolderError(f"trajectory.npz has a path for seam leg {leg_id!r}, which the cell does not define")
         if q.shape[1] != wc.chain.n:
             raise RunFolderError(f"trajectory.npz: joint path has {q.shape[1]} joints, the robot {wc.chain.n}")
-        clear = None if space is None else (lambda Q: space.free(Q, wc.cell.process.clearance_mm * MM))
+        clear = None if space is None else (lambda Q: space.free(Q, wc.cell.process.clearance_mm * MM, nozzle=0.0))
         passes.append(build_pass(wc.chain, legs[leg_id], q, motion, spacing, wc.cell.process.axis_tolerance_deg * DEG,
                                  clear))
     if not passes:
