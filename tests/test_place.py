@@ -156,5 +156,13 @@ def test_every_candidate_breaking_a_constraint_is_bad_input(tmp_path):
         load_workcell(tmp_path / "body.stl", tmp_path / "seam.csv", constraints=Constraints(floor_z=5.0))
 
 
+def test_long_seams_are_scored_every_50_mm():
+    from seamgen.place.search import FINE_SAMPLES, fine_count
+
+    F = np.broadcast_to(np.eye(4), (401, 4, 4)).copy()
+    F[:, 0, 3] = np.linspace(0, 4.0, 401)  # 4 m
+    assert fine_count(F[:31]) == FINE_SAMPLES and fine_count(F) == 81
+
+
 def test_placement_error_is_a_quality_gate():
     assert PlacementError("x").exit_code == 1 and CellError("x").exit_code == 2

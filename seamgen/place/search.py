@@ -17,7 +17,8 @@ Hard constraints drop a candidate: the body's lowest point under the floor heigh
 robot's footprint (a BASE_RADIUS_M cylinder around A1 up to the shoulder) inside the body
 or inside a keep-out box. The rest are scored coarsely (reach.reach_map on COARSE_SAMPLES
 samples, first-joint branches, no collision scene), the best FINE_CANDIDATES again on
-FINE_SAMPLES samples with every IK branch and the arm's clearance to the body; the
+FINE_SAMPLES samples (one every FINE_SPACING_M on longer seams) with every IK branch and
+the arm's clearance to the body; the
 highest fine score wins (ties: the earlier candidate, so the result is deterministic).
 """
 
@@ -41,7 +42,9 @@ SIDE_YAWS_DEG = (0.0, -20.0, 20.0, -40.0, 40.0)
 FREE_YAWS_DEG = tuple(float(a) for a in range(0, 360, 45))
 SIDE_MIN = 0.35  # |mean horizontal normal| from which the seams have a side
 COARSE_SAMPLES = 12
-FINE_SAMPLES = 40
+FINE_SAMPLES = 40  # at least; more on long seams, so that they are FINE_SPACING_M apart at most
+FINE_SPACING_M = 0.05
+FINE_MAX_SAMPLES = 160
 FINE_CANDIDATES = 6
 BASE_RADIUS_M = 0.35
 MAX_FOOTPRINT_VERTICES = 20_000
@@ -80,7 +83,7 @@ class Placement:
     rpy_deg: tuple[float, float, float]
     score: float
     reach: ReachMap  # the fine map of the winner
-    samples: np.ndarray  # (FINE_SAMPLES,) indices into the concatenated seam samples
+    samples: np.ndarray  # indices into the concatenated seam samples that the fine score rated
     side: str  # "facing" (normals point at the robot) or "free" (mostly vertical normals)
     candidates: int  # scored (after the hard constraints)
     rejected: dict  # constraint -> count
@@ -176,6 +179,15 @@ def violated(T: np.ndarray, verts_body: np.ndarray, chain, cons: Constraints) ->
     return None
 
 
+def fine_count(frames_body: np.ndarray) -> int:
+    """How many samples the fine score rates: FINE_SAMPLES, or one every FINE_SPACING_M along
+    the concatenated samples (the gaps between seams count too) if that is more, at most
+    FINE_MAX_SAMPLES."""
+    p = frames_body[:, :3, 3]
+    length = float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum()) if len(p) > 1 else 0.0
+    return int(min(FINE_MAX_SAMPLES, max(FINE_SAMPLES, np.ceil(length / FINE_SPACING_M) + 1)))
+
+
 def world_frames(T: np.ndarray, frames_body: np.ndarray) -> np.ndarray:
     return T[None] @ frames_body
 
@@ -193,7 +205,7 @@ def place(chain, frames_body: np.ndarray, normals_body: np.ndarray, mesh_body, c
     if len(verts) > MAX_FOOTPRINT_VERTICES:
         verts = verts[evenly(len(verts), MAX_FOOTPRINT_VERTICES)]
     coarse_idx = evenly(len(frames_body), COARSE_SAMPLES)
-    fine_idx = evenly(len(frames_body), FINE_SAMPLES)
+    fine_idx = evenly(len(frames_body), fine_count(frames_body))
     rejected: dict[str, int] = {}
     scored = []
     for i, T in enumerate(poses):
