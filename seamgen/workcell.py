@@ -5,6 +5,7 @@ given home that is not clear is refused here, before any planning."""
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -68,15 +69,17 @@ def resolve_workcell(cell: Cell, place: bool = False, constraints=None, validate
     model = load_robot(cell.robot, base_dir=cell.source.parent if cell.source else Path.cwd())
     chain = Chain(model, cell.base.matrix(), cell.tool.tcp_matrix())
     setup: dict = {}
-    if place:
-        units = guess_units(cell.body.mesh, cell.seams)
-        if units != cell.body.units:
-            cell = cell.model_copy(update={"body": cell.body.model_copy(update={"units": units})})
-            setup["mesh"] = [f"the mesh is in {units} (its size against the seams in mm)"]
-    mesh_body = load_mesh(cell.body.mesh, cell.body.units)
-    if mesh_body.metadata.get("repairs"):
-        setup["mesh"] = list(mesh_body.metadata["repairs"]) + setup.get("mesh", [])
-    seams = [s for ref in cell.seams for s in load_seams(ref.file)]
+    seams = functools.cache(lambda: [s for ref in cell.seams for s in load_seams(ref.file)])
+    mesh_body = load_mesh(cell.body.mesh, "auto" if place else cell.body.units,
+                          seam_points=lambda: np.vstack([s.points for s in seams()]))
+    setup["mesh"] = list(mesh_body.metadata["repairs"])
+    units = mesh_body.metadata["units"]
+    if units != cell.body.units:
+        cell = cell.model_copy(update={"body": cell.body.model_copy(update={"units": units})})
+        setup["mesh"].append(f"the mesh is in {units} (its size against the seams in mm)")
+    if not setup["mesh"]:
+        del setup["mesh"]
+    seams = seams()
     if len({s.id for s in seams}) != len(seams):
         raise CellError("two seams share one id; give each seam file distinct ids in its 'seam' column", "seams")
     body_update = {"sha256": sha256_file(cell.body.mesh)}
@@ -125,26 +128,6 @@ def settle_home(cell: Cell, chain: Chain, mesh_world, legs, home: np.ndarray, gi
     q, how = choose_home(chain, scene, legs[0].frames[0], home, clearance)
     setup["home"] = how
     return q
-
-
-def guess_units(mesh_path: Path, seam_refs) -> str:
-    """'mm' unless the mesh read in mm is too small to be a body while, read in metres, its
-    bounding box holds the seam points (given in mm): then 'm'."""
-    from seamgen.cell.load import BODY_MIN_EXTENT_M
-    from seamgen.geometry.meshfile import read_mesh
-
-    try:
-        mesh = read_mesh(mesh_path)
-    except Exception:  # noqa: BLE001 - load_mesh names the fault when it reads the file properly
-        return "mm"
-    extent = float(np.max(mesh.extents))
-    if extent * MM >= BODY_MIN_EXTENT_M:
-        return "mm"
-    lo, hi = mesh.bounds
-    pts = np.vstack([s.points for ref in seam_refs for s in load_seams(ref.file)])  # m, from mm
-    pad = 0.05 * extent
-    inside = np.all((pts >= lo - pad) & (pts <= hi + pad), axis=1).mean()
-    return "m" if inside > 0.9 else "mm"
 
 
 def cell_to_yaml_dict(cell: Cell) -> dict:

@@ -133,17 +133,17 @@ def test_mesh_repairs_are_noted_and_a_clean_mesh_is_left_alone(tmp_path):
 
 
 def test_a_mesh_in_metres_is_detected_by_its_size_against_the_seams(tmp_path):
-    from seamgen.workcell import guess_units
+    from seamgen.cell.load import load_mesh, load_seams
 
     box = trimesh.creation.box(extents=(0.6, 0.4, 0.002))
     box.apply_translation([0, 0, -0.001])
     box.export(tmp_path / "m.stl")
     write_plate(tmp_path / "mm.stl")
     write_seam(tmp_path / "seam.csv", line_seam())
-    from seamgen.cell.models import SeamRef
+    points = lambda: load_seams(tmp_path / "seam.csv")[0].points  # noqa: E731
 
-    refs = [SeamRef(file=tmp_path / "seam.csv")]
-    assert guess_units(tmp_path / "m.stl", refs) == "m" and guess_units(tmp_path / "mm.stl", refs) == "mm"
+    assert load_mesh(tmp_path / "m.stl", "auto", points).metadata["units"] == "m"
+    assert load_mesh(tmp_path / "mm.stl", "auto", points).metadata["units"] == "mm"
 
 
 def test_every_candidate_breaking_a_constraint_is_bad_input(tmp_path):

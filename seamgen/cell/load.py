@@ -110,15 +110,34 @@ def load_cell(path: str | Path) -> Cell:
 
 
 # -- body mesh ---------------------------------------------------------------------------
-def load_mesh(path: str | Path, units: str = "mm") -> trimesh.Trimesh:
-    """The body mesh in metres (body frame)."""
+def guess_units(mesh: trimesh.Trimesh, seam_points) -> str:
+    """The units of a mesh as read from its file: 'mm' unless, read in mm, it is too small to
+    be a body while, read in metres, its bounding box holds the seam points (m, from the seam
+    CSV's mm): then 'm'. seam_points: a function giving them, called only in that case."""
+    extent = float(np.max(mesh.extents))
+    if extent * MM >= BODY_MIN_EXTENT_M:
+        return "mm"
+    lo, hi = mesh.bounds
+    pts = seam_points()
+    pad = 0.05 * extent
+    inside = np.all((pts >= lo - pad) & (pts <= hi + pad), axis=1).mean()
+    return "m" if inside > 0.9 else "mm"
+
+
+def load_mesh(path: str | Path, units: str = "mm", seam_points=None) -> trimesh.Trimesh:
+    """The body mesh in metres (body frame). units 'auto': guessed by `guess_units` with
+    seam_points; the units used are in mesh.metadata["units"], the repairs made (notes) in
+    mesh.metadata["repairs"]."""
     path = Path(path)
     if path.is_file() and path.suffix.lower() not in MESH_SUFFIXES:
         raise MeshError(f"unsupported mesh format {path.suffix!r} (use {', '.join(MESH_SUFFIXES)})", path)
     mesh = read_mesh(path)
     if not np.all(np.isfinite(mesh.vertices)):
         raise MeshError("mesh has NaN or infinite vertex coordinates", path)
+    if units == "auto":
+        units = guess_units(mesh, seam_points)
     mesh = mesh.copy()
+    mesh.metadata["units"] = units
     mesh.metadata["repairs"] = repair_mesh(mesh)
     if units == "mm":
         mesh.apply_scale(MM)

@@ -117,10 +117,11 @@ def robot_frame(chain) -> tuple[float, float, np.ndarray]:
     return float(np.hypot(flange[0], flange[1])), float(origins[1, 2]), chain.base
 
 
-def candidate_poses(frames_body: np.ndarray, normals_body: np.ndarray, body_R: np.ndarray, chain,
+def candidate_poses(frames_body: np.ndarray, normals_body: np.ndarray, body_R: np.ndarray, frame,
                     cons: Constraints) -> tuple[list[np.ndarray], str]:
-    """world_T_body of every candidate, in a fixed order, and the side rule used."""
-    reach, shoulder, base = robot_frame(chain)
+    """world_T_body of every candidate, in a fixed order, and the side rule used (frame:
+    robot_frame of the chain)."""
+    reach, shoulder, base = frame
     n_world = normals_body @ body_R.T  # roll/pitch of the body kept: normals as they will stand
     n_mean = n_world.mean(0)
     horiz = n_mean[:2]
@@ -158,12 +159,12 @@ def candidate_poses(frames_body: np.ndarray, normals_body: np.ndarray, body_R: n
     return uniq, side
 
 
-def violated(T: np.ndarray, verts_body: np.ndarray, chain, cons: Constraints) -> str | None:
-    """The hard constraint a candidate breaks, or None."""
+def violated(T: np.ndarray, verts_body: np.ndarray, frame, cons: Constraints) -> str | None:
+    """The hard constraint a candidate breaks, or None (frame: robot_frame of the chain)."""
     V = verts_body @ T[:3, :3].T + T[:3, 3]
     if V[:, 2].min() < cons.floor_z - 1e-9:
         return "floor"
-    reach, shoulder, base = robot_frame(chain)
+    reach, shoulder, base = frame
     axis = base[:3, 3]
     top = axis[2] + shoulder
     near = np.hypot(V[:, 0] - axis[0], V[:, 1] - axis[1]) < BASE_RADIUS_M
@@ -200,7 +201,8 @@ def place(chain, frames_body: np.ndarray, normals_body: np.ndarray, mesh_body, c
     t0 = time.perf_counter()
     body_R = np.eye(3) if body_R is None else body_R
     req = Requirements.from_cell(cell)
-    poses, side = candidate_poses(frames_body, normals_body, body_R, chain, cons)
+    frame = robot_frame(chain)
+    poses, side = candidate_poses(frames_body, normals_body, body_R, frame, cons)
     verts = np.asarray(mesh_body.vertices)
     if len(verts) > MAX_FOOTPRINT_VERTICES:
         verts = verts[evenly(len(verts), MAX_FOOTPRINT_VERTICES)]
@@ -209,7 +211,7 @@ def place(chain, frames_body: np.ndarray, normals_body: np.ndarray, mesh_body, c
     rejected: dict[str, int] = {}
     scored = []
     for i, T in enumerate(poses):
-        why = violated(T, verts, chain, cons)
+        why = violated(T, verts, frame, cons)
         if why:
             rejected[why] = rejected.get(why, 0) + 1
             continue

@@ -204,10 +204,10 @@ def scene_3d(wc, traj: Trajectory, metrics: dict) -> Scene3D:
     return Scene3D(V, F, len(body.faces), seams, instants)
 
 
-def reach_points(wc, metrics: dict) -> tuple | None:
-    """The placement's reach map (metrics.json setup.placement.map) on the seams in the
-    world: points (mm), the mean rating of each sample's best solution (-1: not reached)."""
-    rows = ((metrics.get("setup") or {}).get("placement") or {}).get("map") or []
+def reach_points(wc, rows: list[dict]) -> tuple | None:
+    """A placement's reach map rows (metrics.json setup.placement.map, `seamgen place --map`)
+    on the seams in the world: points (mm), the mean rating of each sample's best solution
+    (-1: not reached), hover texts; None without rows."""
     legs = {leg.id: leg for leg in wc.legs}
     P, v, text = [], [], []
     for r in rows:
@@ -300,4 +300,4 @@ def load(run: Path) -> ReportData:
                  "axis_tolerance_deg": p.axis_tolerance_deg, "speed_mm_s": p.speed_mm_s, "cutoff_mm": CUTOFF_M / MM,
                  "speed_tolerance_pct": wc.cell.motion.speed_tolerance_pct},
         training=training(run, metrics), programs=runfolder.program_entries(run), siblings=sibling_runs(run, cell, metrics),
-        policy_inputs=(meta or {}).get("inputs"), reach_map=reach_points(wc, metrics))
+        policy_inputs=(meta or {}).get("inputs"), reach_map=reach_points(wc, ((metrics.get("setup") or {}).get("placement") or {}).get("map") or []))

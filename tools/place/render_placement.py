@@ -20,6 +20,7 @@ import numpy as np  # noqa: E402
 from matplotlib.collections import PolyCollection  # noqa: E402
 
 from seamgen.place.search import robot_frame  # noqa: E402
+from seamgen.report.data import reach_points  # noqa: E402
 from seamgen.units import MM  # noqa: E402
 from seamgen.workcell import load_workcell  # noqa: E402
 
@@ -40,15 +41,7 @@ def main(argv=None) -> None:
     if len(F) > MAX_FACES:
         F = F[np.linspace(0, len(F) - 1, MAX_FACES).astype(int)]
     arm = np.vstack([base[None, :3, 3], wc.chain.link_poses(wc.home[None])[0][:, :3, 3]]) / MM
-    by_leg = {leg.id: leg for leg in wc.legs}
-    pts, col = [], []
-    for r in rows:
-        leg = by_leg[r["leg"]]
-        i = int(np.argmin(np.abs(leg.s / MM - r["s_mm"])))
-        pts.append(leg.surface[i] / MM)
-        rated = [r[k] for k in ("limits", "wrist", "dexterity", "clearance") if r.get(k) is not None]
-        col.append(np.mean(rated) if r["reachable"] and rated else -1.0)
-    pts, col = np.array(pts), np.array(col)
+    pts, col, _ = reach_points(wc, rows)
     fig, axes = plt.subplots(1, 2, figsize=(12, 5.4))
     for ax, (i, j), name in zip(axes, ((0, 1), (0, 2)), ("from above (x, y)", "from the side (x, z)")):
         ax.add_collection(PolyCollection(V[F][:, :, [i, j]], facecolor=(0.55, 0.58, 0.64), edgecolor="none", alpha=0.7))
