@@ -71,3 +71,51 @@ class SceneClearance:
 
     def close(self) -> None:
         pass
+
+
+def stack(rows: list[GroupClearance]) -> GroupClearance:
+    """Per-configuration results (G,) stacked into one batch (N, G)."""
+    return GroupClearance(np.stack([r.distance for r in rows]), np.stack([r.robot_point for r in rows]),
+                          np.stack([r.body_point for r in rows]))
+
+
+class ExactBatch:
+    """The batched interface (query(P (N, n+1, 4, 4)) -> GroupClearance of (N, G) arrays) on
+    one exact clearance object, one configuration after the other: the reference of the
+    batched environment."""
+
+    def __init__(self, single):
+        self.single = single
+        self.names = single.names
+
+    def query(self, P: np.ndarray) -> GroupClearance:
+        rows = []
+        for Pi in P:
+            self.single.set_state(None, link_poses=Pi)
+            rows.append(self.single.query())
+        return stack(rows)
+
+    def close(self) -> None:
+        self.single.close()
+
+
+class OneOfBatch:
+    """The one-configuration interface (set_state, query) of SeamEnv on a batched clearance
+    object, so the reference env can observe exactly what the batched env observes."""
+
+    def __init__(self, batch, chain):
+        self.batch, self.chain = batch, chain
+        self.names = batch.names
+        self._P = None
+
+    def set_state(self, q: np.ndarray, flange: np.ndarray | None = None, link_poses: np.ndarray | None = None) -> None:
+        self._P = self.chain.link_poses(np.asarray(q, float)[None])[0] if link_poses is None else link_poses
+
+    def query(self) -> GroupClearance:
+        c = self.batch.query(self._P[None])
+        return GroupClearance(c.distance[0], c.robot_point[0], c.body_point[0])
+
+    def close(self) -> None:
+        close = getattr(self.batch, "close", None)
+        if close is not None:
+            close()

@@ -49,7 +49,7 @@ class ActionScales(_Frozen):
 class EnvConfig(_Frozen):
     action: ActionKind = "residual"
     lookahead_mm: tuple[float, ...] = (10.0, 25.0, 50.0)  # look-ahead points, extrapolated past the seam end
-    clearance_backend: Literal["fcl", "bullet"] = "fcl"  # fcl measured 3-10x faster here (docs/learn.md)
+    clearance_backend: Literal["fcl", "sdf", "bullet"] = "fcl"  # fcl measured 3-10x faster than bullet (docs/learn.md)
     query_cap_mm: float = 50.0  # clearance features are capped here (pybullet slows sharply beyond ~5 cm)
     drift_mm: float = 10.0  # episode ends when the TCP is this far from the target
     axis_drift_deg: float = 10.0  # ... or the nozzle axis this far off

@@ -420,13 +420,9 @@ class SeamEnv(gym.Env):
             close()
 
 
-def make_clearance_sim(wc, cap: float, margin: float, backend: str = "fcl", scene=None):
-    """The clearance simulator for SeamEnv: feature groups capped at `cap`, the remaining
-    arm links queried only within the penalty `margin` (cheap). backend "fcl": the
-    CollisionScene (`scene`, built when None; one scene may serve several envs stepped in
-    one thread); "bullet": pybullet."""
-    from seamgen.collision.groups import SceneClearance
-    from seamgen.collision.scene import CollisionScene
+def clearance_groups(wc, cap: float, margin: float) -> dict[str, tuple[tuple[str, ...], float]]:
+    """{group: (part names, cap m)}: the feature groups of `GROUPS` capped at `cap`, then the
+    remaining arm links (`REST_LINKS`) queried only within the penalty `margin` (cheap)."""
     from seamgen.collision.shapes import tool_meshes
 
     tm = tool_meshes(wc.cell.tool, wc.chain.tcp)
@@ -439,10 +435,47 @@ def make_clearance_sim(wc, cap: float, margin: float, backend: str = "fcl", scen
     groups = {name: (resolve(parts), cap) for name, (parts, _) in GROUPS.items()}
     for i in REST_LINKS:
         groups[f"rest{i}"] = (resolve((i,)), margin)
+    return groups
+
+
+def make_clearance_sim(wc, cap: float, margin: float, backend: str = "fcl", scene=None):
+    """The clearance simulator of one SeamEnv (set_state, query) on `clearance_groups`.
+    backend "fcl": exact FCL distances on the CollisionScene (`scene`, built when None; one
+    scene may serve several envs stepped in one thread); "sdf": the body distance field
+    with exact FCL near contact (`make_batch_clearance` for one configuration); "bullet":
+    pybullet."""
+    from seamgen.collision.groups import OneOfBatch, SceneClearance
+    from seamgen.collision.shapes import tool_meshes
+
+    groups = clearance_groups(wc, cap, margin)
     if backend == "bullet":
         from seamgen.sim.clearance import BulletClearance
 
-        return BulletClearance(wc.robot, wc.chain.base, wc.body, tm, groups)
-    if scene is None:
-        scene = CollisionScene(wc.chain, wc.body, wc.cell.tool)
-    return SceneClearance(scene, groups)
+        return BulletClearance(wc.robot, wc.chain.base, wc.body, tool_meshes(wc.cell.tool, wc.chain.tcp), groups)
+    if backend == "sdf":
+        return OneOfBatch(make_batch_clearance(wc, cap, margin, backend, scene), wc.chain)
+    return SceneClearance(_scene(wc, scene), groups)
+
+
+def make_batch_clearance(wc, cap: float, margin: float, backend: str = "fcl", scene=None):
+    """The batched clearance of BatchSeamEnv: query(P (N, n+1, 4, 4)) -> GroupClearance of
+    (N, G) arrays. "fcl": the exact SceneClearance, one configuration after the other;
+    "sdf": `seamgen.collision.sdf.BatchClearance`."""
+    from seamgen.collision.groups import ExactBatch, SceneClearance
+
+    groups = clearance_groups(wc, cap, margin)
+    if backend == "sdf":
+        from seamgen.collision.sdf import BatchClearance
+
+        return BatchClearance(_scene(wc, scene), groups)
+    if backend != "fcl":
+        raise ValueError(f"the batched environment has no {backend!r} clearance backend (fcl or sdf)")
+    return ExactBatch(SceneClearance(_scene(wc, scene), groups))
+
+
+def _scene(wc, scene):
+    if scene is not None:
+        return scene
+    from seamgen.collision.scene import CollisionScene
+
+    return CollisionScene(wc.chain, wc.body, wc.cell.tool)

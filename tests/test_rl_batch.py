@@ -1,0 +1,173 @@
+"""The batched environment against the scalar reference: same observations, rewards,
+terminations and resets for the same seeds and actions; SB3 trains on it."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from seamgen.rl.batch import BatchSeamEnv, Tracks
+from seamgen.rl.config import EnvConfig
+from seamgen.rl.env import SeamEnv, SeamTrack, start_configs
+from seamgen.workcell import load_workcell
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def wheel(tmp_path_factory):
+    """wheel_arch with a second, shorter seam (the last half of the arch, reversed): two
+    legs, so resets draw a leg from each env's random stream; a lance near the lip keeps the
+    clearance terms live."""
+    from seamgen.plan.stage import make_scene
+
+    src = ROOT / "cells" / "wheel_arch"
+    d = tmp_path_factory.mktemp("wheel2")
+    lines = (src / "seam.csv").read_text().splitlines()
+    head = [i for i, line in enumerate(lines) if line.startswith("x,")][0]
+    rows = lines[head + 1:]
+    half = [r.rsplit(",", 1)[0] + ",2" for r in rows[len(rows) // 2:][::-1]]
+    (d / "seam2.csv").write_text("\n".join([lines[head]] + half) + "\n")
+    text = (src / "cell.yaml").read_text()
+    text = text.replace("mesh: body.stl", f"mesh: {src / 'body.stl'}")
+    text = text.replace("seams: [{file: seam.csv}]", f"seams: [{{file: {src / 'seam.csv'}}}, {{file: seam2.csv}}]")
+    (d / "cell.yaml").write_text(text)
+    wc = load_workcell(None, None, d / "cell.yaml")
+    scene = make_scene(wc)
+    return wc, scene, start_configs(wc, scene)
+
+
+def reference_run(wc, scene, starts, cfg, seeds, actions):
+    """What SB3's DummyVecEnv does with SeamEnvs: reset(seed) once, reset() after each end."""
+    envs = [SeamEnv(wc, starts, cfg, scene=scene) for _ in seeds]
+    obs = [env.reset(seed=int(s))[0] for env, s in zip(envs, seeds)]
+    O, R, D, T = [np.array(obs)], [], [], []
+    for a in actions:
+        row_o, row_r, row_d, row_t = [], [], [], []
+        for e, env in enumerate(envs):
+            o, r, term, trunc, _ = env.step(a[e])
+            done = term or trunc
+            row_t.append(o if done else None)
+            if done:
+                o, _ = env.reset()
+            row_o.append(o)
+            row_r.append(r)
+            row_d.append(done)
+        O.append(np.array(row_o))
+        R.append(row_r)
+        D.append(row_d)
+        T.append(row_t)
+    return np.array(O), np.array(R), np.array(D), T
+
+
+def batch_run(wc, scene, starts, cfg, seeds, actions):
+    venv = BatchSeamEnv(wc, starts, len(seeds), cfg, scene=scene)
+    venv.seed(int(seeds[0]))
+    O, R, D, T = [venv.reset()], [], [], []
+    for a in actions:
+        o, r, d, infos = venv.step(a)
+        O.append(o)
+        R.append(r)
+        D.append(d)
+        T.append([info.get("terminal_observation") for info in infos])
+    return np.array(O), np.array(R), np.array(D), T
+
+
+@pytest.mark.parametrize("action", ["residual", "cartesian"])
+def test_batched_env_matches_the_scalar_env_for_500_steps(wheel, action):
+    wc, scene, starts = wheel
+    assert len(wc.legs) > 1  # resets draw a leg: the per-env random streams are compared too
+    cfg = EnvConfig(action=action, start_noise_rad=2e-3)
+    n = 4
+    rng = np.random.default_rng(7)
+    # small actions keep most episodes alive for a while, with a few failing ones mixed in
+    actions = np.clip(rng.normal(0.0, 0.35, (500, n, 6)), -1, 1).astype(np.float32)
+    seeds = np.arange(n) + 11
+    Or, Rr, Dr, Tr = reference_run(wc, scene, starts, cfg, seeds, actions)
+    Ob, Rb, Db, Tb = batch_run(wc, scene, starts, cfg, seeds, actions)
+    assert Dr.sum() >= 4, "the run should contain episode ends (resets are part of the comparison)"
+    np.testing.assert_array_equal(Db, Dr)
+    np.testing.assert_allclose(Rb, Rr.astype(np.float32), rtol=0, atol=1e-9)
+    # float32 observations: compare to 1e-9 relative to their float32 resolution
+    np.testing.assert_allclose(Ob, Or, rtol=1e-6, atol=1e-9)
+    for tr_row, tb_row in zip(Tr, Tb):
+        for t_ref, t_b in zip(tr_row, tb_row):
+            assert (t_ref is None) == (t_b is None)
+            if t_ref is not None:
+                np.testing.assert_allclose(t_b, t_ref, rtol=1e-6, atol=1e-9)
+
+
+def test_float64_state_agrees_to_1e9(wheel):
+    """The float32 cast of the observation hides differences below ~1e-7: the joint states
+    and the rewards of both envs agree to 1e-9 in float64."""
+    wc, scene, starts = wheel
+    cfg = EnvConfig(start_noise_rad=0.0)
+    env = SeamEnv(wc, starts, cfg, scene=scene)
+    env.reset(seed=0, options={"leg": 1, "noise": False})
+    venv = BatchSeamEnv(wc, starts, 1, cfg, scene=scene)
+    venv.set_options({"leg": 1, "noise": False})
+    venv.reset()
+    assert venv.leg[0] == 1
+    rng = np.random.default_rng(1)
+    worst = 0.0
+    for _ in range(min(500, len(wc.legs[1].s) - 2)):
+        a = np.clip(rng.normal(0, 0.2, 6), -1, 1)
+        _, r, term, _, _ = env.step(a)
+        venv.step_async(a[None])
+        _, rb, _, _ = _raw_step(venv)
+        worst = max(worst, float(np.abs(venv.q[0] - env.q).max()))
+        assert abs(rb[0] - r) <= 1e-9
+        if term:
+            break
+    assert worst <= 1e-9
+
+
+def _raw_step(venv):
+    """step_wait without the auto-reset's float32 reward cast: the float64 reward."""
+    captured = {}
+    orig = venv._terms
+
+    def spy(*args):
+        t = orig(*args)
+        captured["r"] = sum((t[k] for k in t), np.zeros(venv.num_envs))
+        return t
+
+    venv._terms = spy
+    try:
+        out = venv.step_wait()
+    finally:
+        venv._terms = orig
+    return out[0], captured["r"], out[2], out[3]
+
+
+def test_tracks_match_seam_track_lookups(wheel):
+    wc, _, _ = wheel
+    tracks = Tracks(wc.legs)
+    rng = np.random.default_rng(0)
+    for k, leg in enumerate(wc.legs):
+        ref = SeamTrack(leg)
+        s = np.concatenate([rng.uniform(-0.02, leg.length + 0.06, 50), leg.s[:5], [0.0, leg.length]])
+        legs = np.full(len(s), k)
+        p, R = tracks.pose(legs, s)
+        for j, sj in enumerate(s):
+            pr, Rr = ref.pose(float(sj))
+            np.testing.assert_allclose(p[j], pr, atol=1e-12)
+            np.testing.assert_allclose(R[j], Rr, atol=1e-12)
+            assert abs(tracks.speed(legs[j:j + 1], s[j:j + 1])[0] - ref.speed(float(sj))) <= 1e-12
+            np.testing.assert_allclose(tracks.tangent(legs[j:j + 1], s[j:j + 1])[0], ref.tangent(float(sj)), atol=1e-12)
+
+
+def test_ppo_learns_on_the_batched_env(wheel):
+    """SB3 sees a VecEnv like any other: a short PPO run goes through rollouts, the
+    auto-reset infos and VecNormalize without error and counts every step."""
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+
+    wc, scene, starts = wheel
+    venv = VecNormalize(VecMonitor(BatchSeamEnv(wc, starts, 4, EnvConfig(), scene=scene)))
+    model = PPO("MlpPolicy", venv, n_steps=64, batch_size=64, n_epochs=1, seed=0, device="cpu")
+    model.learn(512)
+    assert model.num_timesteps == 512
+    assert len(model.ep_info_buffer) > 0  # episodes ended and were reported by VecMonitor
