@@ -6,6 +6,8 @@ env with the same spaces), all measured in one run. Writes benchmarks/results/le
 
     .venv/bin/python benchmarks/learn.py [--quick] [--cells door_inner ...] [--no-variants]
     .venv/bin/python benchmarks/learn.py --table   # markdown tables of the last results
+    .venv/bin/python benchmarks/learn.py --throughput [--quick] [--table]   # steps/s only
+    .venv/bin/python benchmarks/learn.py --sweep [SETTING ...] [--cells ...] [--table]   # PPO settings
 
 --quick: door_inner only, 4 096 training steps, 1 000 bare-env steps, a 4 096-step ceiling
 (a smoke run of the whole pipeline; its numbers are not the documented ones).
@@ -103,48 +105,217 @@ def bare_env_rate(wc, scene, cfg, steps: int) -> float:
     return steps / (time.perf_counter() - t)
 
 
-def sb3_ceiling(cfg, obs_space, act_space, steps: int) -> dict:
-    """PPO with the same hyper-parameters, DummyVecEnv and VecNormalize on an env whose step
-    is a few numpy operations: the steps/s SB3 itself allows on this machine."""
-    import gymnasium as gym
+def trivial_vec_env(obs_space, act_space, n_envs: int):
+    """A VecEnv with the given spaces whose batch step is a few numpy operations (random
+    observations, reward -|a|², episodes of 250 steps): what SB3 itself costs per step."""
+    from stable_baselines3.common.vec_env.base_vec_env import VecEnv
+
+    class Trivial(VecEnv):
+        def __init__(self):
+            self.render_mode = None
+            super().__init__(n_envs, obs_space, act_space)
+            self.rng = np.random.default_rng(0)
+            self.t = np.zeros(n_envs, int)
+
+        def _obs(self):
+            return self.rng.standard_normal((n_envs,) + obs_space.shape).astype(np.float32)
+
+        def reset(self):
+            self.t[:] = 0
+            return self._obs()
+
+        def step_async(self, actions):
+            self.a = actions
+
+        def step_wait(self):
+            self.t += 1
+            done = self.t >= 250
+            obs = self._obs()
+            infos = [{} for _ in range(n_envs)]
+            for e in np.nonzero(done)[0]:
+                infos[e] = {"terminal_observation": obs[e], "TimeLimit.truncated": True}
+            self.t[done] = 0
+            return obs, -np.sum(np.square(self.a), axis=1).astype(np.float32), done, infos
+
+        def close(self):
+            pass
+
+        def get_attr(self, name, indices=None):
+            return [getattr(self, name) for _ in self._get_indices(indices)]
+
+        def set_attr(self, name, value, indices=None):
+            setattr(self, name, value)
+
+        def env_method(self, *a, **k):
+            raise NotImplementedError
+
+        def env_is_wrapped(self, wrapper_class, indices=None):
+            return [False for _ in self._get_indices(indices)]
+
+    return Trivial()
+
+
+def ppo_rate(cfg, venv, steps: int) -> dict:
+    """PPO.learn (no callback) with the configured hyper-parameters on venv wrapped in
+    VecMonitor + VecNormalize, as training does: steps/s of rollouts + gradient phase."""
     import torch
     from stable_baselines3 import PPO
-    from stable_baselines3.common.monitor import Monitor
-    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
     from seamgen.rl.train import _ppo_kwargs
 
-    class Trivial(gym.Env):
-        def __init__(self):
-            self.observation_space, self.action_space = obs_space, act_space
-            self.rng = np.random.default_rng(0)
-            self.t = 0
-
-        def reset(self, *, seed=None, options=None):
-            super().reset(seed=seed)
-            self.t = 0
-            return self.rng.standard_normal(obs_space.shape).astype(np.float32), {}
-
-        def step(self, a):
-            self.t += 1
-            obs = self.rng.standard_normal(obs_space.shape).astype(np.float32)
-            return obs, float(-np.sum(np.square(a))), False, self.t >= 250, {}
-
     torch.set_num_threads(cfg.torch_threads)
-    venv = VecNormalize(DummyVecEnv([lambda: Monitor(Trivial()) for _ in range(cfg.ppo.n_envs)]), gamma=cfg.ppo.gamma,
-                        clip_obs=10.0)
+    venv = VecNormalize(VecMonitor(venv), gamma=cfg.ppo.gamma, clip_obs=10.0)
     model = PPO("MlpPolicy", venv, **_ppo_kwargs(cfg))
     t = time.perf_counter()
     model.learn(steps)
     wall = time.perf_counter() - t
-    env = Trivial()
-    env.reset()
-    t = time.perf_counter()
-    for _ in range(20000):
-        env.step(env.action_space.sample())
-    bare = 20000 / (time.perf_counter() - t)
     return {"timesteps": int(model.num_timesteps), "wall_s": round(wall, 2),
-            "steps_per_s": round(model.num_timesteps / wall, 1), "bare_env_steps_per_s": round(bare, 1)}
+            "steps_per_s": round(model.num_timesteps / wall, 1)}
+
+
+def sb3_ceiling(cfg, obs_space, act_space, steps: int) -> dict:
+    """PPO with the same hyper-parameters and VecNormalize on a trivial batched env with the
+    same spaces (`trivial_vec_env`): the steps/s SB3 itself allows on this machine."""
+    venv = trivial_vec_env(obs_space, act_space, cfg.ppo.n_envs)
+    out = ppo_rate(cfg, venv, steps)
+    venv.reset()
+    a = np.zeros((cfg.ppo.n_envs,) + act_space.shape, np.float32)
+    t = time.perf_counter()
+    for _ in range(2000):
+        venv.step(a)
+    bare = 2000 * cfg.ppo.n_envs / (time.perf_counter() - t)
+    return {**out, "bare_env_steps_per_s": round(bare, 1)}
+
+
+def batch_env_rate(wc, scene, cfg, steps: int, n_envs: int) -> float:
+    """Env steps/s of the batched training env (all n_envs per call), uniform random actions."""
+    from seamgen.rl.batch import BatchSeamEnv
+    from seamgen.rl.env import start_configs
+
+    venv = BatchSeamEnv(wc, start_configs(wc, scene, cfg.env), n_envs, cfg.env, scene=scene)
+    venv.seed(0)
+    venv.reset()
+    rng = np.random.default_rng(0)
+    A = rng.uniform(-1, 1, (max(steps // n_envs, 1), n_envs, 6)).astype(np.float32)
+    t = time.perf_counter()
+    for a in A:
+        venv.step(a)
+    return len(A) * n_envs / (time.perf_counter() - t)
+
+
+def throughput(cfg, cells, steps: int, env_steps: int) -> dict:
+    """`--throughput`: SB3's ceiling (measured before and after the cells, the mean counts),
+    then per cell the bare scalar env (today's reference, FCL features), the bare batched env
+    and PPO on the batched env, all with the default settings; torch threads 1 vs 2 on the
+    ceiling and on door_inner."""
+    from seamgen.plan.stage import make_scene
+    from seamgen.rl.batch import BatchSeamEnv
+    from seamgen.rl.config import TrainConfig
+    from seamgen.rl.env import start_configs
+    from seamgen.workcell import load_workcell
+
+    scalar_cfg = TrainConfig.model_validate({**cfg.model_dump(), "env": {**cfg.env.model_dump(), "clearance_backend": "fcl"}})
+    wcs = {name: load_workcell(None, None, ROOT / "cells" / name / "cell.yaml") for name in cells}
+    scenes = {name: make_scene(wc) for name, wc in wcs.items()}
+    first = next(iter(cells))
+    probe = BatchSeamEnv(wcs[first], start_configs(wcs[first], scenes[first], cfg.env), cfg.ppo.n_envs, cfg.env,
+                         scene=scenes[first])
+    spaces = (probe.observation_space, probe.action_space)
+    before = sb3_ceiling(cfg, *spaces, steps)
+    print(f"ceiling (before): {before}", flush=True)
+    out = {"config": cfg.model_dump(mode="json"), "cells": {}}
+    for name in cells:
+        wc, scene = wcs[name], scenes[name]
+        row = {"scalar_env_steps_per_s": round(bare_env_rate(wc, scene, scalar_cfg, env_steps // 3), 1),
+               "env_steps_per_s": round(batch_env_rate(wc, scene, cfg, env_steps, cfg.ppo.n_envs), 1)}
+        row["env_speedup"] = round(row["env_steps_per_s"] / row["scalar_env_steps_per_s"], 2)
+        venv = BatchSeamEnv(wc, start_configs(wc, scene, cfg.env), cfg.ppo.n_envs, cfg.env, scene=scene)
+        row["ppo"] = ppo_rate(cfg, venv, steps)
+        row["ppo_steps_per_s"] = row["ppo"]["steps_per_s"]
+        out["cells"][name] = row
+        print(f"{name}: {row}", flush=True)
+    after = sb3_ceiling(cfg, *spaces, steps)
+    print(f"ceiling (after): {after}", flush=True)
+    ceiling = (before["steps_per_s"] + after["steps_per_s"]) / 2
+    out["ceiling"] = {"ppo_steps_per_s": round(ceiling, 1), "before": before, "after": after}
+    for row in out["cells"].values():
+        row["share_of_ceiling"] = round(row["ppo_steps_per_s"] / ceiling, 3)
+    threads = {}
+    for n in (1, 2):
+        tcfg = TrainConfig.model_validate({**cfg.model_dump(), "torch_threads": n})
+        venv = BatchSeamEnv(wcs[first], start_configs(wcs[first], scenes[first], cfg.env), cfg.ppo.n_envs, cfg.env,
+                            scene=scenes[first])
+        threads[str(n)] = {"ceiling_steps_per_s": sb3_ceiling(tcfg, *spaces, steps)["steps_per_s"],
+                           f"{first}_ppo_steps_per_s": ppo_rate(tcfg, venv, steps)["steps_per_s"]}
+        print(f"torch threads {n}: {threads[str(n)]}", flush=True)
+    out["torch_threads"] = threads
+    return out
+
+
+def throughput_table(r: dict) -> str:
+    c = r["ceiling"]["ppo_steps_per_s"]
+    rows = ["| cell | scalar env steps/s (FCL, today) | batched env steps/s | env speed-up | PPO steps/s | share of ceiling |",
+            "|---|---|---|---|---|---|"]
+    for name, row in r["cells"].items():
+        rows.append(f"| {name} | {row['scalar_env_steps_per_s']:.0f} | {row['env_steps_per_s']:.0f} | "
+                    f"{row['env_speedup']:.1f}× | {row['ppo_steps_per_s']:.0f} | {100 * row['share_of_ceiling']:.0f} % |")
+    rows.append(f"| SB3 ceiling (trivial batched env, same spaces and settings) | | | | {c:.0f} | 100 % |")
+    t = r.get("torch_threads", {})
+    if t:
+        rows += ["", "| torch threads | ceiling steps/s | " + " | ".join(k for k in t["1"] if k != "ceiling_steps_per_s") + " |",
+                 "|---|---|---|"]
+        for n, v in t.items():
+            rows.append(f"| {n} | " + " | ".join(f"{x:.0f}" for x in v.values()) + " |")
+    return "\n".join(rows)
+
+
+SWEEP = (  # (name, PPO settings over the defaults): rollout size, minibatch, epochs, width
+    ("4x512", {"n_envs": 4, "n_steps": 512}),
+    ("16x128", {"n_envs": 16, "n_steps": 128}),
+    ("32x64", {"n_envs": 32, "n_steps": 64}),
+    ("64x32", {"n_envs": 64, "n_steps": 32}),
+    ("64x32 b512", {"n_envs": 64, "n_steps": 32, "batch_size": 512}),
+    ("64x32 e5", {"n_envs": 64, "n_steps": 32, "n_epochs": 5}),
+    ("64x32 w128", {"n_envs": 64, "n_steps": 32, "net_arch": (128, 128)}),
+    ("64x16", {"n_envs": 64, "n_steps": 16}),
+)
+
+
+def sweep(cfg, cells, names=None) -> dict:
+    """`--sweep`: each PPO setting of SWEEP (over cfg) trained with the same seed and budget
+    on every cell: steps and wall seconds to the gate, steps/s, final exact gates."""
+    from seamgen.plan.stage import make_scene
+    from seamgen.rl.config import TrainConfig
+    from seamgen.workcell import load_workcell
+
+    out = {"config": cfg.model_dump(mode="json"), "runs": []}
+    wcs = {name: load_workcell(None, None, ROOT / "cells" / name / "cell.yaml") for name in cells}
+    for label, ppo in SWEEP:
+        if names and label not in names:
+            continue
+        scfg = TrainConfig.model_validate({**cfg.model_dump(), "ppo": {**cfg.ppo.model_dump(), **ppo}})
+        for name, wc in wcs.items():
+            r = run_ppo(wc, make_scene(wc), scfg)
+            row = {"setting": label, "cell": name, **{k: r[k] for k in ("timesteps", "wall_s", "train_s", "steps_per_s",
+                                                                        "gate_step", "gate_wall_s", "best_step", "ok",
+                                                                        "failed_gates", "min_clearance_mm")},
+                   "tracking_max_mm": (r.get("tracking_error_mm") or {}).get("max")}
+            out["runs"].append(row)
+            print(row, flush=True)
+    return out
+
+
+def sweep_table(r: dict) -> str:
+    rows = ["| setting | cell | steps to gate | wall s to gate | train steps/s | final gates | tracking max mm | min clearance mm |",
+            "|---|---|---|---|---|---|---|---|"]
+    for x in r["runs"]:
+        gate = "not reached" if x["gate_step"] is None else f"{x['gate_step']}"
+        wall = "–" if x["gate_wall_s"] is None else f"{x['gate_wall_s']:.1f}"
+        rows.append(f"| {x['setting']} | {x['cell']} | {gate} | {wall} | {x['steps_per_s']:.0f} | "
+                    f"{'pass' if x['ok'] else ', '.join(x['failed_gates'])} | {_fmt(x['tracking_max_mm'], 4)} | "
+                    f"{_fmt(x['min_clearance_mm'], 2)} |")
+    return "\n".join(rows)
 
 
 def _fmt(v, nd=3):
@@ -190,7 +361,41 @@ def main() -> None:
     ap.add_argument("--no-variants", action="store_true", help="skip the joint / cartesian runs on door_inner")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "learn.json")
     ap.add_argument("--table", action="store_true", help="print the markdown tables of --out and exit")
+    ap.add_argument("--throughput", action="store_true",
+                    help="steps/s only: SB3 ceiling, scalar vs batched env, PPO per cell -> results/throughput.json")
+    ap.add_argument("--sweep", nargs="*", default=None, metavar="SETTING",
+                    help="PPO settings on the learning curve (all of SWEEP, or the named ones) -> results/sweep.json")
     args = ap.parse_args()
+    if args.sweep is not None:
+        from seamgen.rl.config import TrainConfig
+
+        out = ROOT / "benchmarks" / "results" / "sweep.json"
+        if args.table:
+            print(sweep_table(json.loads(out.read_text())))
+            return
+        r = sweep(TrainConfig(), args.cells or list(CELLS), args.sweep)
+        r["machine"] = platform.processor() or platform.machine()
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps(r, indent=2) + "\n")
+        print(sweep_table(r))
+        print(f"wrote {out}")
+        return
+    if args.throughput:
+        from seamgen.rl.config import TrainConfig
+
+        out = ROOT / "benchmarks" / "results" / "throughput.json"
+        if args.table:
+            print(throughput_table(json.loads(out.read_text())))
+            return
+        cells = args.cells or (["door_inner"] if args.quick else list(CELLS))
+        r = throughput(TrainConfig(), cells, 4096 if args.quick else 16384, 1000 if args.quick else 6000)
+        r["machine"] = platform.processor() or platform.machine()
+        r["quick"] = args.quick
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps(r, indent=2) + "\n")
+        print(throughput_table(r))
+        print(f"wrote {out}")
+        return
     if args.table:
         print(table(json.loads(args.out.read_text())))
         return

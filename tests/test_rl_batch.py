@@ -171,3 +171,24 @@ def test_ppo_learns_on_the_batched_env(wheel):
     model.learn(512)
     assert model.num_timesteps == 512
     assert len(model.ep_info_buffer) > 0  # episodes ended and were reported by VecMonitor
+
+
+def test_batch_eval_gives_the_scalar_evaluation(wheel):
+    """The training's periodic evaluation on the batched env (all legs at once) reports what
+    quick_eval on the scalar env reports."""
+    from seamgen.rl.rollout import batch_eval, quick_eval
+
+    wc, scene, starts = wheel
+    cfg = EnvConfig()
+    gain = np.array([0.3, -0.2, 0.1, 0.0, 0.0, 0.5])
+
+    def policy(obs):  # a fixed, state-dependent policy (the first observation block)
+        return np.clip(np.tanh(obs[..., :6] * 0.01) + gain, -1, 1).astype(np.float32)
+
+    ref = quick_eval(SeamEnv(wc, starts, cfg, scene=scene), policy)
+    got = batch_eval(BatchSeamEnv(wc, starts, len(wc.legs), cfg, scene=scene), policy)
+    assert got["failures"] == ref["failures"] and got["complete"] == ref["complete"]
+    for k in ("return", "tracking_mean_mm", "tracking_max_mm", "axis_max_deg", "min_clearance_mm"):
+        assert abs(got[k] - ref[k]) <= 1e-6 * max(1.0, abs(ref[k])), k
+    for k, v in ref["terms"].items():
+        assert abs(got["terms"][k] - v) <= 1e-6 * max(1.0, abs(v)), k

@@ -98,11 +98,15 @@ class Tracks:
 
     def _segment(self, leg: np.ndarray, s: np.ndarray):
         """Interval index i (of samples i, i+1) and weight w of s on each env's leg."""
-        i = np.zeros(len(s), int)
-        for k in np.unique(leg):
-            m = leg == k
-            n = int(self.K[k])
-            i[m] = np.minimum(np.searchsorted(self.S[k, :n], s[m], side="right") - 1, n - 2)
+        if self.n_legs == 1:
+            n = int(self.K[0])
+            i = np.minimum(np.searchsorted(self.S[0, :n], s, side="right") - 1, n - 2)
+        else:
+            i = np.zeros(len(s), int)
+            for k in np.unique(leg):
+                m = leg == k
+                n = int(self.K[k])
+                i[m] = np.minimum(np.searchsorted(self.S[k, :n], s[m], side="right") - 1, n - 2)
         i = np.maximum(i, 0)
         s0, s1 = self.S[leg, i], self.S[leg, i + 1]
         return i, (s - s0) / (s1 - s0)
@@ -128,22 +132,23 @@ class Tracks:
             R[start] = self.R[ls, 0]
         return p, R
 
-    def _interp(self, table: np.ndarray, leg: np.ndarray, s: np.ndarray) -> np.ndarray:
-        """np.interp of a per-sample table on each env's leg (clamped at the ends)."""
+    def speed_tangent(self, leg: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Process speed (N,) and unit tangent (N, 3): np.interp of the samples (clamped at
+        the ends), the end tangent past the end."""
         i, w = self._segment(leg, s)
         w = np.clip(w, 0.0, 1.0)
-        a, b = table[leg, i], table[leg, i + 1]
-        ww = w.reshape(w.shape + (1,) * (a.ndim - 1))
-        return a + ww * (b - a)
-
-    def speed(self, leg: np.ndarray, s: np.ndarray) -> np.ndarray:
-        return self._interp(self.V, leg, s)
-
-    def tangent(self, leg: np.ndarray, s: np.ndarray) -> np.ndarray:
-        t = _unit(self._interp(self.T, leg, s))
+        v = self.V[leg, i] + w * (self.V[leg, i + 1] - self.V[leg, i])
+        a = self.T[leg, i]
+        t = _unit(a + w[:, None] * (self.T[leg, i + 1] - a))
         end = s >= self.length[leg]
         t[end] = self.t_end[leg[end]]
-        return t
+        return v, t
+
+    def speed(self, leg: np.ndarray, s: np.ndarray) -> np.ndarray:
+        return self.speed_tangent(leg, s)[0]
+
+    def tangent(self, leg: np.ndarray, s: np.ndarray) -> np.ndarray:
+        return self.speed_tangent(leg, s)[1]
 
 
 class BatchSeamEnv(VecEnv):
@@ -217,12 +222,11 @@ class BatchSeamEnv(VecEnv):
         leg = self.leg[idx]
         p, R = tr.pose(np.tile(leg, 1 + L), np.concatenate([s] + [s + ds for ds in self.look]))
         look = p[n:].reshape(L, n, 3).swapaxes(0, 1)
+        v, t = tr.speed_tangent(leg, s)
         if n == self.num_envs:
-            self._p, self._R, self._look = p[:n], R[:n], look
-            self._v, self._t = tr.speed(leg, s), tr.tangent(leg, s)
+            self._p, self._R, self._look, self._v, self._t = p[:n], R[:n], look, v, t
         else:
-            self._p[idx], self._R[idx], self._look[idx] = p[:n], R[:n], look
-            self._v[idx], self._t[idx] = tr.speed(leg, s), tr.tangent(leg, s)
+            self._p[idx], self._R[idx], self._look[idx], self._v[idx], self._t[idx] = p[:n], R[:n], look, v, t
 
     def _reset_envs(self, idx: np.ndarray, options: list[dict] | None = None) -> None:
         """Start envs idx on a leg drawn from their own stream (or options' "leg"), with the

@@ -45,6 +45,17 @@ def sb3_policy(model, vecnorm=None):
     return act
 
 
+def sb3_batch_policy(model, vecnorm=None):
+    """The deterministic action of an SB3 model for a batch of raw observations (N, D)."""
+
+    def act(obs: np.ndarray) -> np.ndarray:
+        o = vecnorm.normalize_obs(obs) if vecnorm is not None else obs
+        a, _ = model.predict(o, deterministic=True)
+        return np.asarray(a, np.float32)
+
+    return act
+
+
 def run_episode(env, policy, leg: int) -> LegRollout:
     obs, _ = env.reset(options={"leg": leg, "noise": False})
     ret, failure, terms = 0.0, "", {}
@@ -91,6 +102,45 @@ def quick_eval(env, policy) -> dict:
         "failures": [r.failure for r in ros if r.failure],
         "complete": all(not r.failure for r in ros),
     }
+
+
+def batch_eval(venv, policy) -> dict:
+    """`quick_eval` on a BatchSeamEnv with one env per leg, all legs stepped together until
+    each one's first episode end (the envs that ended are stepped on but not counted).
+    policy: obs (N, D) -> actions (N, 6), e.g. `sb3_batch_policy`."""
+    N = venv.num_envs
+    venv.set_options([{"leg": k, "noise": False} for k in range(N)])
+    obs = venv.reset()
+    live = np.ones(N, bool)
+    ret, terms, fail = np.zeros(N), [dict() for _ in range(N)], [""] * N
+    D, A, C = ([[] for _ in range(N)] for _ in range(3))
+    while live.any():
+        obs, r, done, infos = venv.step(policy(obs))
+        for e in np.nonzero(live)[0]:
+            info = infos[e]
+            ret[e] += info_reward(info)
+            for k, v in info["terms"].items():
+                terms[e][k] = terms[e].get(k, 0.0) + v
+            D[e].append(info["distance"])
+            A[e].append(info["axis_error"])
+            C[e].append(info["clearance"])
+            if done[e]:
+                live[e] = False
+                fail[e] = info["failure"]
+    d, a, c = (np.concatenate([np.asarray(x) for x in X]) for X in (D, A, C))
+    return {
+        "return": float(np.mean(ret)),
+        "tracking_mean_mm": float(d.mean() / MM), "tracking_max_mm": float(d.max() / MM),
+        "axis_max_deg": float(np.degrees(a.max())), "min_clearance_mm": float(c.min() / MM),
+        "terms": {k: float(np.mean([t.get(k, 0.0) for t in terms])) for k in terms[0]},
+        "failures": [f for f in fail if f],
+        "complete": not any(fail),
+    }
+
+
+def info_reward(info: dict) -> float:
+    """The step reward as the sum of its terms, in float64 (the VecEnv's reward is float32)."""
+    return float(sum(info["terms"].values()))
 
 
 @dataclass(frozen=True)

@@ -24,7 +24,7 @@ from seamgen.errors import PolicyError
 from seamgen.files import atomic_write_json, staged_dir
 from seamgen.rl.config import TrainConfig
 from seamgen.rl.env import SeamEnv, start_configs
-from seamgen.rl.rollout import quick_eval, sb3_policy
+from seamgen.rl.rollout import batch_eval, quick_eval, sb3_batch_policy, sb3_policy
 
 LAST, BEST, STATE = "last", "best", "state.json"
 MODEL, VECNORM = "model.zip", "vecnormalize.pkl"
@@ -61,13 +61,29 @@ def _round(d: dict) -> dict:
 
 
 def make_venv(wc, scene, starts, cfg: TrainConfig, n_envs: int):
-    from stable_baselines3.common.monitor import Monitor
-    from stable_baselines3.common.vec_env import DummyVecEnv
+    """The training envs: one BatchSeamEnv stepping all n_envs in one batch (VecMonitor
+    reports the episodes); with the pybullet clearance back end, which has no batched query,
+    SeamEnvs in SB3's DummyVecEnv."""
+    from stable_baselines3.common.vec_env import VecMonitor
 
-    def make():
-        return Monitor(SeamEnv(wc, starts, cfg.env, scene=scene))
+    if cfg.env.clearance_backend == "bullet":
+        from stable_baselines3.common.monitor import Monitor
+        from stable_baselines3.common.vec_env import DummyVecEnv
 
-    return DummyVecEnv([make for _ in range(n_envs)])
+        return DummyVecEnv([lambda: Monitor(SeamEnv(wc, starts, cfg.env, scene=scene)) for _ in range(n_envs)])
+    from seamgen.rl.batch import BatchSeamEnv
+
+    return VecMonitor(BatchSeamEnv(wc, starts, n_envs, cfg.env, scene=scene))
+
+
+def make_eval_env(wc, scene, starts, cfg: TrainConfig):
+    """The periodic evaluation's env: a BatchSeamEnv with one env per leg (all legs in one
+    batch), a SeamEnv with the pybullet back end."""
+    if cfg.env.clearance_backend == "bullet":
+        return SeamEnv(wc, starts, cfg.env, scene=scene)
+    from seamgen.rl.batch import BatchSeamEnv
+
+    return BatchSeamEnv(wc, starts, len(wc.legs), cfg.env, scene=scene)
 
 
 def _ppo_kwargs(cfg: TrainConfig) -> dict:
@@ -163,7 +179,10 @@ class _Trainer:
 
     def evaluate(self, model) -> None:
         n = int(model.num_timesteps)
-        fig = quick_eval(self.eval_env, sb3_policy(model, self.vecnorm))
+        if isinstance(self.eval_env, SeamEnv):
+            fig = quick_eval(self.eval_env, sb3_policy(model, self.vecnorm))
+        else:
+            fig = batch_eval(self.eval_env, sb3_batch_policy(model, self.vecnorm))
         rec = _round({"step": n, **{k: v for k, v in fig.items() if k not in ("failures", "terms")}})
         rec["failures"] = fig["failures"]
         rec["terms"] = _round(fig["terms"])  # summed reward terms of the evaluation episode(s)
@@ -213,7 +232,7 @@ def train(wc, scene, starts, cfg: TrainConfig, ckpt_dir: Path, resume: bool = Fa
         state = json.loads((last / STATE).read_text())
         cfg = TrainConfig.model_validate({**state["config"], "timesteps": max(cfg.timesteps, state["total"])})
     venv = make_venv(wc, scene, starts, cfg, cfg.ppo.n_envs)
-    eval_env = SeamEnv(wc, starts, cfg.env, scene=scene)
+    eval_env = make_eval_env(wc, scene, starts, cfg)
     tb = None
     if tensorboard is not None:
         try:
