@@ -1,0 +1,303 @@
+"""Clearance features at batch speed (issue 11): the body distance field (`BodyField`) and
+the batched group clearances (`BatchClearance`) against the FCL features (`SceneClearance`),
+side by side in one run. Writes benchmarks/results/sdf.json and prints tables.
+
+    .venv/bin/python benchmarks/sdf.py [--quick]
+
+1. Point-to-body distance candidates on the door_inner body (46,632 triangles), points up
+   to 60 mm from the surface: libigl (exact), trimesh.proximity (exact), a cKDTree on dense
+   surface samples (approximate), the grid lookup; open3d / pysdf are not installed.
+2. Voxel size: build time, memory and trilinear error of door_inner's field per voxel.
+3. Per example cell: field build (cold) and cache load, memory, BatchClearance set-up,
+   per-configuration query time at N = 8 / 16 / 32 vs SceneClearance on seam-following
+   states (medians of repeats, CPU time, interleaved), fallbacks and exact refinements per
+   configuration, and the error vs FCL by FCL distance band on 1,500 configurations with
+   joint noise 0 / 0.02 / 0.05 / 0.1 rad.
+4. A synthetic 50k-triangle door-scale panel: build time and memory.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import os
+import platform
+import tempfile
+import time
+from pathlib import Path
+
+import igl
+import numpy as np
+import trimesh
+from scipy.spatial import cKDTree
+
+from seamgen.collision.groups import SceneClearance
+from seamgen.collision.sdf import BatchClearance, BodyField
+from seamgen.collision.shapes import surface_samples, tool_meshes
+from seamgen.plan.stage import make_scene
+from seamgen.rl.env import GROUPS, REST_LINKS, start_configs
+from seamgen.workcell import load_workcell
+
+ROOT = Path(__file__).resolve().parents[1]
+OUT = ROOT / "benchmarks" / "results" / "sdf.json"
+CELLS = ("door_inner", "wheel_arch", "roof_ditch")
+BANDS_MM = ((-1e9, 0.0), (0.0, 5.0), (5.0, 20.0), (20.0, 50.0))
+
+
+def seam_configs(wc, scene) -> np.ndarray:
+    """IK along every seam leg (frames turned by the start's spin), warm-started."""
+    out = []
+    for leg, st in zip(wc.legs, start_configs(wc, scene)):
+        Rz = np.eye(4)
+        c, s = np.cos(st.spin), np.sin(st.spin)
+        Rz[:2, :2] = [[c, -s], [s, c]]
+        q = st.q
+        for F in leg.frames:
+            r = wc.chain.ik(F @ Rz, q)
+            if np.all(np.isfinite(r.q)):
+                q = r.q
+            out.append(q)
+    return np.array(out)
+
+
+def feature_groups(wc) -> dict:
+    """seamgen.rl.env's GROUPS (cap 50 mm) + REST_LINKS (cap = clearance + 5 mm), by name."""
+    names = wc.robot.link_names
+    tools = tool_meshes(wc.cell.tool, wc.chain.tcp)
+    margin = (wc.cell.process.clearance_mm + 5.0) * 1e-3
+
+    def resolve(parts):
+        return tuple(p if isinstance(p, str) else names[p] for p in parts
+                     if (p in tools if isinstance(p, str) else p < len(names)))
+
+    groups = {g: (resolve(parts), 0.05) for g, (parts, _) in GROUPS.items()}
+    for i in REST_LINKS:
+        groups[f"rest{i}"] = (resolve((i,)), margin)
+    return groups
+
+
+def curved_panel(faces: int = 50_000, size=(1.2, 1.0)) -> trimesh.Trimesh:
+    """A doubly curved door-scale sheet of about `faces` triangles (metres)."""
+    nx = int(np.sqrt(faces / 2 * size[0] / size[1]))
+    ny = int(faces / 2 / nx)
+    X, Y = np.meshgrid(np.linspace(0, size[0], nx + 1), np.linspace(0, size[1], ny + 1), indexing="ij")
+    Z = 0.06 * np.cos(2.5 * X) * np.cos(2.0 * Y) + 0.15 * (X / size[0]) ** 2
+    V = np.c_[X.ravel() + 1.0, Y.ravel() - 0.5, Z.ravel() + 0.5]
+    i = np.arange(V.shape[0]).reshape(nx + 1, ny + 1)
+    a, b, c, d = i[:-1, :-1].ravel(), i[1:, :-1].ravel(), i[1:, 1:].ravel(), i[:-1, 1:].ravel()
+    return trimesh.Trimesh(V, np.r_[np.c_[a, b, c], np.c_[a, c, d]], process=False)
+
+
+def near_points(mesh, m: int, seed: int = 0) -> np.ndarray:
+    """m points within 60 mm of the surface (random directions from surface samples)."""
+    rng = np.random.default_rng(seed)
+    s, _ = trimesh.sample.sample_surface(mesh, m, seed=seed)
+    u = rng.normal(size=(m, 3))
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    return s + u * rng.uniform(0.0, 0.06, (m, 1))
+
+
+def exact(mesh, P) -> np.ndarray:
+    d2, _, _ = igl.point_mesh_squared_distance(P, np.asarray(mesh.vertices, float), np.asarray(mesh.faces))
+    return np.sqrt(d2)
+
+
+def err_by_band(err: np.ndarray, ref: np.ndarray, bands=((0, 5), (5, 20), (20, 50))) -> dict:
+    out = {}
+    for a, b in bands:
+        m = (ref >= a * 1e-3) & (ref < b * 1e-3)
+        if m.any():
+            e = np.abs(err[m])
+            out[f"{a}-{b}mm"] = {"n": int(m.sum()), "max_mm": round(float(e.max()) * 1e3, 4),
+                                 "p99_mm": round(float(np.percentile(e, 99)) * 1e3, 4)}
+    return out
+
+
+def cpu_median(fn, repeats: int) -> float:
+    ts = []
+    for _ in range(repeats):
+        t0 = time.process_time()
+        fn()
+        ts.append(time.process_time() - t0)
+    return float(np.median(ts))
+
+
+# -- 1. candidates --------------------------------------------------------------------------
+def candidates(mesh, m: int) -> dict:
+    P = near_points(mesh, m)
+    ref = exact(mesh, P)
+    V, F = np.asarray(mesh.vertices, float), np.asarray(mesh.faces)
+    out = {"points": m, "triangles": len(F)}
+    t0 = time.perf_counter()
+    igl.point_mesh_squared_distance(P, V, F)
+    out["libigl_point_mesh_squared_distance"] = {"exact": True, "pts_per_s": round(m / (time.perf_counter() - t0))}
+    k = min(m, 5000)
+    t0 = time.perf_counter()
+    trimesh.proximity.closest_point(mesh, P[:k])
+    out["trimesh_proximity_closest_point"] = {"exact": True, "pts_per_s": round(k / (time.perf_counter() - t0))}
+    for h in (0.002, 0.001):
+        t0 = time.perf_counter()
+        S = surface_samples(mesh, h)
+        tree = cKDTree(S)
+        build = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        d, _ = tree.query(P)
+        rate = m / (time.perf_counter() - t0)
+        out[f"ckdtree_surface_samples_{h * 1e3:g}mm"] = {
+            "exact": False, "samples": len(S), "build_s": round(build, 2), "pts_per_s": round(rate),
+            "memory_mb": round(S.nbytes * 2 / 1e6, 1), "error": err_by_band(d - ref, ref)}
+    with tempfile.TemporaryDirectory() as tmp:
+        os.environ["SEAMGEN_CACHE"] = tmp
+        t0 = time.perf_counter()
+        f = BodyField.build(mesh)
+        build = time.perf_counter() - t0
+    f.query(P[:1000])
+    t0 = time.perf_counter()
+    d, _ = f.query(P)
+    rate = m / (time.perf_counter() - t0)
+    inb = ref < f.band
+    out["grid_lookup"] = {"exact": False, "voxel_mm": f.voxel * 1e3, "build_s": round(build, 2), "pts_per_s": round(rate),
+                          "memory_mb": round(f.nbytes / 1e6, 1), "error": err_by_band((d - ref)[inb], ref[inb])}
+    out["not_installed"] = [n for n in ("open3d", "pysdf") if importlib.util.find_spec(n) is None]
+    return out
+
+
+# -- 2. voxel size ----------------------------------------------------------------------------
+def voxel_sizes(mesh, voxels) -> list:
+    P = near_points(mesh, 40000, seed=1)
+    ref = exact(mesh, P)
+    rows = []
+    for h in voxels:
+        t0 = time.perf_counter()
+        f = BodyField.build(mesh, voxel=h, cache=False)
+        build = time.perf_counter() - t0
+        d, _ = f.query(P)
+        inb = ref < f.band - 0.002
+        rows.append({"voxel_mm": h * 1e3, "build_s": round(build, 2), "memory_mb": round(f.nbytes / 1e6, 2),
+                     "bricks": f.bricks, "error": err_by_band((d - ref)[inb], ref[inb], ((0, 5), (5, 20), (20, 50)))})
+        print(f"  voxel {h * 1e3:.0f} mm: build {build:.1f} s, {f.nbytes / 1e6:.1f} MB, "
+              + ", ".join(f"{k} max {v['max_mm']:.2f}" for k, v in rows[-1]["error"].items()))
+    return rows
+
+
+# -- 3. cells ---------------------------------------------------------------------------------
+def cell_row(name: str, repeats: int, noisy: int) -> dict:
+    wc = load_workcell(None, None, ROOT / "cells" / name / "cell.yaml")
+    scene = make_scene(wc)
+    groups = feature_groups(wc)
+    row: dict = {"cell": name, "triangles": len(wc.body.faces)}
+    with tempfile.TemporaryDirectory() as tmp:
+        os.environ["SEAMGEN_CACHE"] = tmp
+        t0 = time.perf_counter()
+        field = BodyField.build(wc.body)
+        row["field_build_s"] = round(time.perf_counter() - t0, 2)
+        t0 = time.perf_counter()
+        again = BodyField.build(wc.body)
+        row["field_load_s"] = round(time.perf_counter() - t0, 3)
+        assert again.loaded
+    row["field_mb"] = round(field.nbytes / 1e6, 2)
+    row["bricks"] = field.bricks
+    t0 = time.perf_counter()
+    batch = BatchClearance(scene, groups, field)
+    row["batch_setup_s"] = round(time.perf_counter() - t0, 2)
+    row["part_samples"] = batch.n_points
+    row["parts"] = {p.name: {"spacing_mm": round(float(s) * 1e3, 2), "near_mm": round(float(n) * 1e3, 2)}
+                    for p, s, n in zip(batch._parts, batch._spacing, batch._near)}
+    ref = SceneClearance(scene, groups)
+    # seam-following states: timing side by side
+    Q = seam_configs(wc, scene)
+    P = wc.chain.link_poses(Q)
+    n = len(Q)
+
+    def run_scene():
+        for q, p in zip(Q, P):
+            ref.set_state(q, link_poses=p)
+            ref.query()
+
+    def run_batch(N):
+        def go():
+            for s in range(0, n, N):
+                batch.query(P[s:s + N])
+        return go
+
+    t_scene, t_batch = [], {8: [], 16: [], 32: []}
+    for _ in range(repeats):
+        t_scene.append(cpu_median(run_scene, 1))
+        for N, ts in t_batch.items():
+            ts.append(cpu_median(run_batch(N), 1))
+    row["seam_states"] = n
+    row["scene_us_per_config"] = round(float(np.median(t_scene)) / n * 1e6, 1)
+    for N, ts in t_batch.items():
+        row[f"batch_N{N}_us_per_config"] = round(float(np.median(ts)) / n * 1e6, 1)
+    batch.stats = dict.fromkeys(batch.stats, 0)
+    run_batch(16)()
+    row["seam_fallbacks_per_config"] = round(batch.stats["fallbacks"] / n, 3)
+    row["seam_nozzle_collides_per_config"] = round(batch.stats["collides"] / n, 3)
+    row["seam_refined_parts_per_config"] = round(batch.stats["refined"] / n, 3)
+    # accuracy on noisy states
+    rng = np.random.default_rng(5)
+    sig = rng.choice([0.0, 0.02, 0.05, 0.1], noisy)[:, None]
+    Qn = np.clip(Q[rng.integers(0, n, noisy)] + sig * rng.normal(size=(noisy, wc.chain.n)), wc.chain.lower, wc.chain.upper)
+    Pn = wc.chain.link_poses(Qn)
+    D = []
+    for q, p in zip(Qn, Pn):
+        ref.set_state(q, link_poses=p)
+        D.append(ref.query().distance)
+    D = np.array(D)
+    batch.stats = dict.fromkeys(batch.stats, 0)
+    B = np.concatenate([batch.query(Pn[s:s + 16]).distance for s in range(0, noisy, 16)])
+    row["noisy_fallbacks_per_config"] = round(batch.stats["fallbacks"] / noisy, 3)
+    row["noisy_nozzle_collides_per_config"] = round(batch.stats["collides"] / noisy, 3)
+    cap = np.broadcast_to(batch._cap, D.shape)
+    live = D < cap
+    err = {}
+    for a, b in BANDS_MM:
+        m = live & (D > a * 1e-3) & (D <= b * 1e-3) if a >= 0 else live & (D <= 0)
+        e = np.abs(B - D)[m]
+        err["contact" if a < 0 else f"{a:g}-{b:g}mm"] = {
+            "n": int(m.sum()), "max_mm": round(float(e.max()) * 1e3, 4) if e.size else None,
+            "p99_mm": round(float(np.percentile(e, 99)) * 1e3, 4) if e.size else None}
+    capped = ~live
+    err["capped_by_fcl"] = {"n": int(capped.sum()), "batch_below_cap": int((B[capped] < cap[capped]).sum()),
+                            "max_mm": round(float(np.abs(B - D)[capped].max()) * 1e3, 4)}
+    row["noisy_configs"] = noisy
+    row["error_vs_fcl"] = err
+    row["contact_mismatches"] = int(((B <= 0) != (D <= 0)).sum())
+    return row
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--quick", action="store_true", help="fewer repeats and points")
+    args = ap.parse_args()
+    repeats, noisy = (2, 300) if args.quick else (5, 1500)
+    out: dict = {"machine": f"{platform.machine()}, {os.cpu_count()} cores", "load_average": os.getloadavg()[0]}
+    door = load_workcell(None, None, ROOT / "cells" / "door_inner" / "cell.yaml").body
+    print("candidates (door_inner body)")
+    out["candidates"] = candidates(door, 20000 if args.quick else 100000)
+    for k, v in out["candidates"].items():
+        if isinstance(v, dict):
+            print(f"  {k:40s} {v['pts_per_s']:>12,} pts/s  exact={v['exact']}")
+    print("voxel size (door_inner body)")
+    out["voxel_sizes"] = voxel_sizes(door, (0.004, 0.005, 0.006) if args.quick else (0.003, 0.004, 0.005, 0.006))
+    out["cells"] = []
+    for name in CELLS:
+        r = cell_row(name, repeats, noisy)
+        out["cells"].append(r)
+        print(f"{name}: build {r['field_build_s']} s, load {r['field_load_s']} s, {r['field_mb']} MB, "
+              f"scene {r['scene_us_per_config']} us/config, batch N16 {r['batch_N16_us_per_config']} us/config, "
+              f"fallbacks {r['seam_fallbacks_per_config']}/config, errors {r['error_vs_fcl']}")
+    panel = curved_panel(50_000)
+    t0 = time.perf_counter()
+    f = BodyField.build(panel, cache=False)
+    out["synthetic_50k"] = {"triangles": len(panel.faces), "size_m": [1.2, 1.0], "build_s": round(time.perf_counter() - t0, 2),
+                            "memory_mb": round(f.nbytes / 1e6, 2), "bricks": f.bricks}
+    print(f"50k panel: {out['synthetic_50k']}")
+    out["load_average_end"] = os.getloadavg()[0]
+    OUT.write_text(json.dumps(out, indent=2) + "\n")
+    print(f"wrote {OUT}")
+
+
+if __name__ == "__main__":
+    main()

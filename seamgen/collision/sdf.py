@@ -1,0 +1,648 @@
+"""Narrow-band distance field of the car body (`BodyField`) and the learning environment's
+per-group clearance features for a batch of configurations in one call (`BatchClearance`,
+the batched twin of `seamgen.collision.groups.SceneClearance`).
+
+Units are metres; points and poses are in the world frame of the body.
+
+The field (measured: docs/benchmarks.md "Clearance features at batch speed (issue 11)")
+---------------------------------------------------------------------------------------
+Exact unsigned distances (libigl `point_mesh_squared_distance`, ~0.2-0.5 M points/s on 2
+cores) at the corners of a 5 mm grid, kept in 8³-voxel bricks only where the body is within
+`band` (60 mm), trilinear in between: ~3 M lookups/s in numpy. Its error (≤ 1 mm from 5 mm
+on; up to half a voxel at the surface, where |d| has its kink) is why the field only *culls
+and ranks*: the reported distances come from exact point distances (libigl) or from FCL.
+4 mm voxels halve the error but take twice the build time; the 5 mm field of a door is
+~4-9 MB and builds in 3-5 s, once per body (cached on disk by the mesh's sha256).
+
+Size: one module for the field and its one client (~600 lines): the batch query walks the
+field's brick layout directly."""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import os
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from seamgen.collision.groups import GroupClearance
+
+FIELD_VERSION = 3  # bump when the field's layout or build changes: the disk cache is keyed by it
+VOXEL_M = 0.005  # m: grid spacing (docs/benchmarks.md "Clearance features at batch speed")
+BAND_M = 0.06  # m: distances are exact up to here, `band` beyond
+BRICK = 8  # voxels per brick edge; a brick stores (BRICK + 1)^3 corner values
+REACH_M = 0.5  # m: the coarse lower bound covers the body's box grown by this
+_CHUNK = 1 << 19  # points per libigl call while building
+
+
+def cache_dir() -> Path:
+    """$SEAMGEN_CACHE/sdf (default ~/.cache/seamgen/sdf)."""
+    root = os.environ.get("SEAMGEN_CACHE") or str(Path.home() / ".cache" / "seamgen")
+    return Path(root) / "sdf"
+
+
+def field_key(vertices, faces, **params) -> str:
+    """sha256 of the mesh's vertex (float64) and face (int64) bytes and the grid parameters."""
+    h = hashlib.sha256()
+    h.update(np.ascontiguousarray(vertices, dtype=np.float64).tobytes())
+    h.update(np.ascontiguousarray(faces, dtype=np.int64).tobytes())
+    h.update(json.dumps({"version": FIELD_VERSION, **params}, sort_keys=True).encode())
+    return h.hexdigest()
+
+
+def _write_atomic(path: Path, arrays: dict) -> None:
+    """Write an .npz next to `path` under a temporary name, then os.replace it into place."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(buf.getvalue())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def _exact_distances(V: np.ndarray, F: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Exact unsigned distances (m) of points (M, 3) to the triangles (libigl AABB tree)."""
+    import igl
+
+    tree = igl.AABB()
+    tree.init(V, F)
+    out = np.empty(len(points))
+    for s in range(0, len(points), _CHUNK):
+        d2, _, _ = tree.squared_distance(V, F, np.ascontiguousarray(points[s:s + _CHUNK]))
+        out[s:s + _CHUNK] = np.sqrt(np.maximum(d2, 0.0))
+    return out
+
+
+class BodyField:
+    """Unsigned distance to the body surface in a narrow band, on a sparse grid of bricks.
+
+    Layout: a dense array `index` (int32) over cells of edge `brick`·`voxel` covering the
+    body's bounding box grown by `reach`; a cell within `band` of the body points to a brick
+    of (brick+1)³ corner distances (`values`, float32; corners shared with the neighbours are
+    stored twice, so one lookup serves a trilinear interpolation); brick 0 is a dummy filled
+    with `band` that every other cell points to. Corner values are exact (libigl), clamped to
+    `band`. `centre` (float32, per cell) is a lower bound of the distance of the cell centre
+    (exact near the band), so that centre − |x − centre| bounds the distance of any point x
+    of the cell from below: it culls parts far beyond the band.
+
+    Build with `BodyField.build(mesh)` (cached on disk, see `cache_dir`)."""
+
+    def __init__(self, origin, voxel: float, band: float, brick: int, reach: float,
+                 index: np.ndarray, centre: np.ndarray, values: np.ndarray, key: str = ""):
+        self.origin = np.asarray(origin, float)
+        self.voxel, self.band, self.brick, self.reach = float(voxel), float(band), int(brick), float(reach)
+        if self.brick & (self.brick - 1):
+            raise ValueError("brick must be a power of two")
+        self.index = np.ascontiguousarray(index, dtype=np.int32)
+        self.centre = np.array(centre, dtype=np.float32)  # a copy: boundary cells are clamped below
+        self.values = np.ascontiguousarray(values, dtype=np.float32)
+        self.key = key
+        self.shape = np.array(self.index.shape)
+        self.loaded = False  # True when `build` read it from the cache
+        self.build_seconds = 0.0
+        # boundary cells stand for every point outside the box (clamped onto them), all at
+        # least `reach` from the body: their bound must not exceed `reach`
+        for ax in range(3):
+            for side in (0, -1):
+                sl = [slice(None)] * 3
+                sl[ax] = side
+                np.minimum(self.centre[tuple(sl)], self.reach, out=self.centre[tuple(sl)])
+        # lookup tables: per cell the offset of its brick's first value, the centre bound in
+        # voxel units, strides of the cells and of a brick's corners
+        S = self.brick + 1
+        self._shift = self.brick.bit_length() - 1
+        self._base = self.index.ravel().astype(np.int64) * S ** 3
+        self._vals = self.values.ravel()
+        self._centre_vox = self.centre.ravel() * np.float32(1.0 / self.voxel)
+        self._corner = np.array([dx * S * S + dy * S + dz for dx in (0, 1) for dy in (0, 1) for dz in (0, 1)])[:, None]
+        self._cstride = np.array([self.shape[1] * self.shape[2], self.shape[2], 1], np.int64)
+        self._lstride = np.array([S * S, S, 1], np.int64)
+        self._umax = (self.shape * self.brick - 1e-6)[:, None]
+        self._far = float(np.float32(self.band)) - 1e-9  # band as stored
+
+    # -- building -------------------------------------------------------------------------
+    @classmethod
+    def build(cls, mesh, voxel: float = VOXEL_M, band: float = BAND_M, brick: int = BRICK,
+              reach: float = REACH_M, cache: bool = True) -> BodyField:
+        """The field of a trimesh (metres): read from the disk cache when its key (mesh bytes +
+        parameters) is there, else computed and written atomically."""
+        V = np.ascontiguousarray(mesh.vertices, dtype=np.float64)
+        F = np.ascontiguousarray(mesh.faces, dtype=np.int64)
+        params = {"voxel": float(voxel), "band": float(band), "brick": int(brick), "reach": float(reach)}
+        key = field_key(V, F, **params)
+        path = cache_dir() / f"{key}.npz"
+        t0 = time.perf_counter()
+        if cache and path.exists():
+            try:
+                with np.load(path) as z:
+                    f = cls(z["origin"], voxel, band, brick, reach, z["index"], z["centre"], z["values"], key)
+                f.loaded, f.build_seconds = True, time.perf_counter() - t0
+                return f
+            except (OSError, KeyError, ValueError):
+                pass  # a damaged file is rebuilt
+        origin, index, centre, values = _build_arrays(V, F, voxel, band, brick, reach)
+        f = cls(origin, voxel, band, brick, reach, index, centre, values, key)
+        f.build_seconds = time.perf_counter() - t0
+        if cache:
+            try:
+                _write_atomic(path, {"origin": f.origin, "index": f.index, "centre": f.centre, "values": f.values})
+            except OSError:  # a read-only cache is fine: it is an optimisation
+                pass
+        return f
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes of every array the field holds (stored and lookup tables)."""
+        return int(sum(a.nbytes for a in (self.index, self.centre, self.values, self._base, self._centre_vox)))
+
+    @property
+    def bricks(self) -> int:
+        return int(self.values.shape[0] - 1)
+
+    # -- queries --------------------------------------------------------------------------
+    def to_voxels(self, points: np.ndarray) -> np.ndarray:
+        """World points (M, 3) in voxel units of the grid, transposed: a new (3, M) array."""
+        return ((points - self.origin) * (1.0 / self.voxel)).T.copy()
+
+    def lookup(self, u: np.ndarray, gradient: bool = False, bound: bool = False):
+        """The field at points u (3, M) given in voxel units (`to_voxels`; u is clipped in
+        place onto the covered box): (distance (M,) m, gradient (M, 3) or None, lower bound
+        (M,) m or None). The distance is trilinear in the corner values, `band` outside the
+        bricks; the lower bound is the cell centre's distance minus the distance to the
+        centre, valid everywhere: points outside the box are clamped onto its boundary
+        cells, which hold no brick and a centre value of at most `reach` (every point
+        outside is at least that far). Transposed (3, M) layout: each coordinate is one
+        contiguous row, which makes the arithmetic ~30 % faster."""
+        np.maximum(u, 0.0, out=u)
+        np.minimum(u, self._umax, out=u)
+        iv = u.astype(np.int64)  # floor: u ≥ 0
+        f = (u - iv).astype(np.float32)
+        cell = iv >> self._shift
+        local = iv - (cell << self._shift)
+        flat = self._cstride @ cell
+        v = self._vals[(self._base[flat] + self._lstride @ local)[None, :] + self._corner]  # (8, M)
+        fx, fy, fz = f
+        a = v[:4] + (v[4:] - v[:4]) * fx  # (4, M): x done, rows (y, z)
+        b = a[:2] + (a[2:] - a[:2]) * fy  # (2, M): y done
+        d = (b[0] + (b[1] - b[0]) * fz).astype(np.float64)
+        low = None
+        if bound:
+            off = (f + (local - 0.5 * self.brick))  # voxels from the cell centre
+            low = (self._centre_vox[flat] - np.sqrt(np.einsum("im,im->m", off, off))) * self.voxel
+        if not gradient:
+            return d, None, low
+        dx = v[4:] - v[:4]
+        dx = dx[:2] + (dx[2:] - dx[:2]) * fy
+        gx = dx[0] + (dx[1] - dx[0]) * fz
+        dy = a[2:] - a[:2]
+        gy = dy[0] + (dy[1] - dy[0]) * fz
+        gz = b[1] - b[0]
+        return d, np.stack([gx, gy, gz], axis=1).astype(np.float64) * (1.0 / self.voxel), low
+
+    def query(self, points) -> tuple[np.ndarray, np.ndarray]:
+        """(distance (M,), gradient (M, 3)) at points (M, 3), trilinear in the corner values;
+        points farther than `band` (outside every brick) get `band` and a zero gradient."""
+        P = np.asarray(points, float).reshape(-1, 3)
+        d, g, _ = self.lookup(self.to_voxels(P), gradient=True)
+        far = d >= self._far
+        if far.any():
+            d = np.where(far, self.band, d)
+            g[far] = 0.0
+        return d, g
+
+    def interpolate(self, points) -> np.ndarray:
+        """(M,) the trilinear distance at points (M, 3), `band` outside the bricks."""
+        return self.lookup(self.to_voxels(np.asarray(points, float).reshape(-1, 3)))[0]
+
+    def estimate(self, points) -> np.ndarray:
+        """(M,) the interpolated distance where it is below `band`, else a lower bound of
+        the distance (≥ band; from the exact distance at the cell's centre), for culling far
+        beyond the band."""
+        d, _, low = self.lookup(self.to_voxels(np.asarray(points, float).reshape(-1, 3)), bound=True)
+        return np.maximum(d, low)
+
+
+def _build_arrays(V, F, h, band, B, reach):
+    """origin, index, centre, values of a field (see BodyField): exact distances at the
+    cell centres, bricks for the cells that may hold a point nearer than band, exact
+    distances at the corners of those bricks that may be nearer than band (others: band)."""
+    bs = B * h
+    lo, hi = V.min(axis=0), V.max(axis=0)
+    n = np.maximum(1, np.ceil((hi - lo + 2 * reach) / bs).astype(int))
+    origin = (lo + hi) / 2 - n * bs / 2
+    # coarse pass: blocks of 4³ cells, then the cells of blocks that may reach the band
+    hd = bs * np.sqrt(3) / 2
+    K = 4
+    nb = -(-n // K)
+    ijk = np.indices(nb).reshape(3, -1).T
+    Dblk = _exact_distances(V, F, origin + (ijk + 0.5) * K * bs)
+    cells = np.indices(n).reshape(3, -1).T
+    blk = np.ravel_multi_index((cells // K).T, nb)
+    centres = origin + (cells + 0.5) * bs
+    bc = origin + ((cells // K) + 0.5) * K * bs
+    centre = Dblk[blk] - np.linalg.norm(centres - bc, axis=1)  # a lower bound of the centre's distance
+    check = centre < band + 2 * hd
+    Dc = np.full(len(cells), np.inf)
+    Dc[check] = _exact_distances(V, F, centres[check])
+    centre[check] = Dc[check]
+    keep = np.nonzero(Dc < band + hd)[0]
+    # bricks: corners on the global lattice of voxel corners, computed once each
+    S = B + 1
+    loc = np.indices((S, S, S)).reshape(3, -1).T  # (S³, 3)
+    G = cells[keep][:, None, :] * B + loc[None]  # (nk, S³, 3) global corner indices
+    gid = np.ravel_multi_index(G.reshape(-1, 3).T, n * B + 1)
+    uid, inv = np.unique(gid, return_inverse=True)
+    # a corner farther than band from the body keeps the value band without a query
+    off = np.linalg.norm((loc - B / 2) * h, axis=1)
+    lbc = (Dc[keep][:, None] - off[None]).ravel()
+    best = np.full(len(uid), -np.inf)
+    np.maximum.at(best, inv, lbc)
+    need = best < band
+    vals = np.full(len(uid), band)
+    pts = origin + np.column_stack(np.unravel_index(uid[need], n * B + 1)) * h
+    vals[need] = np.minimum(_exact_distances(V, F, pts), band)
+    values = np.empty((len(keep) + 1, S, S, S), np.float32)
+    values[0] = band
+    values[1:] = vals[inv].reshape(len(keep), S, S, S)
+    index = np.zeros(len(cells), np.int32)
+    index[keep] = np.arange(1, len(keep) + 1, dtype=np.int32)
+    return origin, index.reshape(n), centre.reshape(n).astype(np.float32), values
+
+
+# -- per-group clearances of a batch ------------------------------------------------------
+SPACING_M = 0.002  # m: covering radius of the samples on each part's hull surface
+NEAR_M = 0.006  # m: a part estimated nearer than this gets the exact FCL answer
+REFINE_M = 0.05  # m: parts estimated nearer than this get exact point distances (libigl)
+CLUSTER_M = 0.005  # m: finest cluster cell; the coarser levels double it (FACTORS)
+FACTORS = (2, 2, 2)
+SLACK_M = 0.0015  # m: pruning margin for the field's interpolation error
+TOP_K = 2  # finest points per part whose exact distances are computed in the refine zone
+NEAR_MARGIN_M = 0.0005  # m: `near` exceeds spacing + √3/2 voxel by at least this
+MAX_POINTS = 150_000  # samples per part at most (a big hull gets a coarser spacing and `near`)
+_IGL_CHUNK = 24  # points per libigl call at query time
+TOP_CLUSTERS = 24  # finest clusters per part evaluated point by point (0: all that may hold the minimum)
+
+
+def _ranges(starts: np.ndarray, counts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(item -> which range, flat index) for the concatenated ranges [start, start+count)."""
+    which = np.repeat(np.arange(len(starts)), counts)
+    first = np.cumsum(counts) - counts
+    return which, np.arange(int(counts.sum())) - np.repeat(first - starts, counts)
+
+
+def _cluster(X: np.ndarray, cell: float, factors=(3, 3)):
+    """Points X (K, 3) sorted into nested grid clusters: returns the sorted points and, per
+    level from coarsest to finest, (rep (C, 3), radius (C,), child start, child count);
+    the children of the finest level are points, the others' the next level's clusters.
+    rep is the cluster's point nearest its mean, radius the largest distance from rep to a
+    point of the cluster (so the cluster lies in the ball (rep, radius))."""
+    keys = [np.floor(X / cell).astype(np.int64)]
+    for m in factors:
+        keys.insert(0, keys[0] // m)  # integer division keeps the levels nested
+    order = np.lexsort([k[:, a] for k in reversed(keys) for a in (2, 1, 0)])
+    Xs = X[order]
+    levels, starts_of = [], []
+    for k in keys:
+        ks = k[order]
+        new = np.ones(len(ks), bool)
+        new[1:] = (ks[1:] != ks[:-1]).any(axis=1)
+        starts_of.append(np.flatnonzero(new))
+    for li, st in enumerate(starts_of):
+        cnt = np.diff(np.append(st, len(Xs)))
+        mean = np.add.reduceat(Xs, st, axis=0) / cnt[:, None]
+        own = np.repeat(np.arange(len(st)), cnt)
+        dm = np.linalg.norm(Xs - mean[own], axis=1)
+        pick = np.lexsort((dm, own))[st]  # first (nearest the mean) of each cluster
+        rep = Xs[pick]
+        rad = np.maximum.reduceat(np.linalg.norm(Xs - rep[own], axis=1), st) + 1e-9
+        if li + 1 < len(starts_of):
+            nxt = starts_of[li + 1]
+            c0 = np.searchsorted(nxt, st)
+            cc = np.diff(np.append(c0, len(nxt)))
+        else:
+            c0, cc = st, cnt
+        levels.append((rep, rad, c0, cc))
+    return Xs, levels
+
+
+_PART_CACHE: dict[tuple, tuple] = {}
+
+
+def _part_spacing(hull, spacing: float, max_points: int) -> float:
+    """`spacing`, or the coarser one at which the hull gets about `max_points` samples (the
+    count of `surface_samples` goes with 1/spacing², measured on a 1 cm sampling)."""
+    from seamgen.collision.shapes import surface_samples
+
+    n = len(surface_samples(hull, 0.01))
+    return float(max(spacing, 0.01 * np.sqrt(n / max_points)))
+
+
+def _part_samples(hull, spacing: float, cluster: float, factors: tuple):
+    """`_cluster` of the hull's surface samples (`surface_samples`), cached in memory by the
+    hull's bytes (robots and tools repeat between scenes)."""
+    from seamgen.collision.shapes import surface_samples
+
+    h = hashlib.sha256(np.ascontiguousarray(hull.vertices, dtype=np.float64).tobytes())
+    h.update(np.ascontiguousarray(hull.faces, dtype=np.int64).tobytes())
+    key = (h.hexdigest(), round(spacing, 9), round(cluster, 9), factors)
+    if key not in _PART_CACHE:
+        if len(_PART_CACHE) > 64:
+            _PART_CACHE.clear()
+        _PART_CACHE[key] = _cluster(surface_samples(hull, spacing), cluster, factors)
+    return _PART_CACHE[key]
+
+
+class BatchClearance:
+    """The learning features of `SceneClearance` for N configurations in one call, on a
+    `BodyField`: per group the distance of its parts to the body capped at the group's cap
+    (`groups`: name -> (part names, cap m), as SceneClearance), and the nearest points.
+
+    Each part (a convex hull of `scene.parts`) is represented by points on its hull surface
+    within `spacing` of every surface point (`surface_samples`; coarser for big hulls, at
+    most `max_points` per part), in nested grid clusters (cells of `cluster` times 8, 4, 2,
+    1 for the default `factors`), in its link frame. A query places each part's bounding
+    sphere, then its clusters level by level, keeping a cluster while the field's distance
+    at its representative point minus its radius is below the cap and below the best
+    distance found for the part + `slack`; of the finest clusters it keeps the
+    `top_clusters` best (a gun parallel to the sheet ties over hundreds of them). The part's
+    estimate is the smallest field distance over the surviving points. Then per part:
+
+    * estimate ≥ cap: nothing nearer than the cap;
+    * estimate < `near` (per part, see below): the exact FCL answer (`CollisionScene._exact`;
+      parts named "nozzle" go to `fcl.collide` straight from their bounding sphere: 0 on
+      contact, else the cap), as SceneClearance;
+    * estimate < `refine` (default: the whole band below the caps): exact point-to-mesh
+      distances (libigl) of the part's `top_k` points with the smallest estimates; the
+      smallest is the distance, that point and its closest body point the nearest points;
+    * else the field's estimate, its point, and the body point robot − d·∇d/|∇d|.
+
+    Contact is never missed: if a part touches the body, a sample lies within the part's
+    spacing of the touching point, and the trilinear estimate exceeds the true distance by
+    at most half a voxel diagonal (√3/2·voxel) wherever it is used, so with
+    near = max(`near`, spacing + √3/2·voxel + 0.5 mm) per part, no cluster holding that
+    sample is pruned and the part gets the exact test (a body piece wholly inside a hull,
+    touching no hull face, is the one case surface samples cannot see). Group results follow
+    SceneClearance: distance == cap and NaN points when nothing is nearer, ≤ 0 on contact
+    (−penetration depth from FCL; NaN points for the contact-only nozzle).
+
+    Queries move the scene's FCL objects (like SceneClearance): one instance per thread.
+    `stats` counts calls, configurations, FCL fallbacks, nozzle contact tests and refined
+    parts."""
+
+    def __init__(self, scene, groups: dict[str, tuple[tuple[str, ...], float]], field: BodyField | None = None,
+                 spacing: float = SPACING_M, near: float = NEAR_M, refine: float = REFINE_M,
+                 cluster: float = CLUSTER_M, factors=FACTORS, slack: float = SLACK_M, top_k: int = TOP_K,
+                 top_clusters: int = TOP_CLUSTERS, max_points: int = MAX_POINTS):
+        import igl
+
+        self.scene = scene
+        self.field = field if field is not None else BodyField.build(scene.body)
+        self.near, self.refine, self.slack, self.top_k = float(near), float(refine), float(slack), int(top_k)
+        self.top_clusters = int(top_clusters)
+        self.spacing = float(spacing)
+        index = {p.name: k for k, p in enumerate(scene.parts)}
+        self.groups = {g: (tuple(parts), float(cap)) for g, (parts, cap) in groups.items()}
+        self.names = tuple(self.groups)
+        self._cap = np.array([cap for _, cap in self.groups.values()])
+        idx = [[index[n] for n in parts if n in index] for parts, _ in self.groups.values()]
+        used = sorted({k for g in idx for k in g})
+        self._parts = [scene.parts[k] for k in used]  # the parts any group needs, "u" below
+        self._group_of = [[used.index(k) for k in g] for g in idx]
+        self._ucap = np.array([max(self._cap[g] for g, ks in enumerate(idx) if k in ks) for k in used])
+        self._parent = np.array([p.parent for p in self._parts], int)
+        self._c1 = np.array([p.c1 for p in self._parts]).reshape(-1, 3)
+        self._r1 = np.array([p.r1 for p in self._parts])
+        self._contact_only = np.array([p.name == "nozzle" for p in self._parts], bool)
+        # per part: sample spacing (coarser for big hulls, at most `max_points` samples) and
+        # the exact-answer threshold, > spacing + √3/2 voxel so contact is never missed
+        self._spacing = np.array([_part_spacing(p.hull, self.spacing, max_points) for p in self._parts])
+        self._near = np.maximum(self.near, self._spacing + np.sqrt(3) / 2 * self.field.voxel + NEAR_MARGIN_M)
+        # pruning threshold: the cap (or `near` if larger, so that contact is never pruned);
+        # a contact-only part matters only below `near`
+        self._thr = np.where(self._contact_only, self._near, np.maximum(self._ucap, self._near))
+        # sampled hulls in nested clusters, concatenated over parts
+        pts, levels, top = [], [[] for _ in range(len(factors) + 1)], []
+        for p, sp in zip(self._parts, self._spacing):
+            X, lv = _part_samples(p.hull, float(sp), cluster, tuple(factors))
+            top.append((sum(len(a[0]) for a in levels[0]), len(lv[0][0])))
+            for li, (rep, rad, c0, cc) in enumerate(lv):
+                off = sum(len(a) for a in pts) if li == len(lv) - 1 else sum(len(a[0]) for a in levels[li + 1])
+                levels[li].append((rep, rad, c0 + off, cc))
+            pts.append(X)
+        self._points = np.concatenate(pts) if pts else np.zeros((0, 3))
+        self._levels = []
+        for lv in levels:  # (rep and radius as (C, 4), first child, child count)
+            if not lv:
+                lv = [(np.zeros((0, 3)), np.zeros(0), np.zeros(0, int), np.zeros(0, int))]
+            rep, rad, c0, cc = (np.concatenate(col) for col in zip(*lv))
+            self._levels.append((np.column_stack([rep, rad]), c0, cc))
+        # the far-field bound matters only where a cluster's radius exceeds band - threshold
+        self._bound = [bool(lv[0][:, 3].max(initial=0.0) > self.field.band - self._thr.max() - self.slack)
+                       for lv in self._levels]
+        self._member = np.zeros((len(self.names), len(used)), bool)
+        for g, us in enumerate(self._group_of):
+            self._member[g, us] = True
+        self._tile_cache: dict[int, dict] = {}
+        self._top = np.array(top, int).reshape(-1, 2)  # per part: first top-level cluster, count
+        V = np.ascontiguousarray(scene.body.vertices, dtype=np.float64)
+        self._lo, self._hi = V.min(axis=0), V.max(axis=0)
+        F = np.ascontiguousarray(scene.body.faces, dtype=np.int64)
+        self._V, self._F = V, F
+        self._tree = igl.AABB()
+        self._tree.init(V, F)
+        # counters: calls, configurations, exact FCL distances (fallbacks), FCL contact tests
+        # of contact-only parts (collides), parts answered by exact point distances (refined)
+        self.stats = {"queries": 0, "configs": 0, "fallbacks": 0, "collides": 0, "refined": 0}
+
+    @property
+    def n_points(self) -> int:
+        return len(self._points)
+
+    def close(self) -> None:
+        """Nothing to release (the interface of SceneClearance)."""
+
+    # -- the grid estimate ----------------------------------------------------------------
+    def _tiles(self, N: int) -> dict:
+        """Per-owner constants for a batch of N (owner = n*U + u), cached per N."""
+        c = self._tile_cache.get(N)
+        if c is None:
+            co = np.tile(self._contact_only, N)
+            c = {"co": co, "c1": np.tile(self._c1, (N, 1)), "r1": np.tile(self._r1, N),
+                 "thr": np.tile(self._thr, N), "slack": np.where(co, 0.0, self.slack),
+                 "cap": np.tile(self._ucap, N), "near": np.tile(self._near, N)}
+            self._tile_cache[N] = c
+        return c
+
+    def _estimate(self, T12, N):
+        """Per owner (config n, part u, flattened as n*U+u; T12 (N*U, 12) its rotation and
+        translation into the field's voxel units): the estimate (N*U,), inf when nothing is
+        below the part's threshold; and the finest surviving items (owner, world points
+        (M, 3), estimates, segment starts), grouped by owner, or None."""
+        f, c = self.field, self._tiles(N)
+        R, t = T12[:, :9].reshape(-1, 3, 3), T12[:, 9:]
+        u1 = np.einsum("mij,mj->im", R, c["c1"]) + t.T
+        c1 = u1.T * f.voxel + f.origin
+        box = np.linalg.norm(np.maximum(np.maximum(self._lo - c1, c1 - self._hi), 0.0), axis=1)
+        d1, _, low = f.lookup(u1, bound=True)
+        lb = np.maximum(np.maximum(d1, low), box) - c["r1"]
+        # contact-only parts (the nozzle) go to fcl.collide straight from the sphere bound
+        best = np.where(c["co"], lb, np.inf)
+        alive = np.flatnonzero((lb < c["thr"] + c["slack"]) & ~c["co"])
+        if alive.size == 0:
+            return best, None
+        u = alive % len(self._parts)
+        w, node = _ranges(self._top[u, 0], self._top[u, 1])
+        owner = alive[w]
+        thr, slack, near = c["thr"], c["slack"], c["near"]
+        last = len(self._levels) - 1
+        for li, (rep, c0, cc) in enumerate(self._levels):
+            g, x = T12[owner], rep[node]
+            uu = np.einsum("mij,mj->im", g[:, :9].reshape(-1, 3, 3), x[:, :3]) + g[:, 9:].T
+            E, _, low = f.lookup(uu, bound=self._bound[li])
+            if low is not None:
+                E = np.maximum(E, low)
+            seg = np.flatnonzero(np.r_[True, owner[1:] != owner[:-1]])
+            so = owner[seg]
+            best[so] = np.minimum(best[so], np.minimum.reduceat(E, seg))
+            # keep a cluster that may hold a point below the threshold and the part's best
+            # (+ slack); a part already below `near` gets the exact answer: no more levels
+            lim = np.where(best >= near, np.minimum(thr, best) + slack, -np.inf)
+            lb = E - x[:, 3]
+            ok = lb < lim[owner]
+            if li == last and self.top_clusters:
+                # of the finest clusters keep the `top_clusters` best representatives per
+                # part (a part parallel to the sheet ties over hundreds of clusters), and
+                # every cluster that may reach below `near` (contact is never pruned)
+                order = np.argsort(owner + np.minimum(E, 0.999))  # by owner, then estimate
+                rank = np.empty(len(order), np.int64)
+                rank[order] = np.arange(len(order)) - np.repeat(seg, np.diff(np.r_[seg, len(order)]))
+                ok &= (rank < self.top_clusters) | (lb < near[owner])
+            keep = np.flatnonzero(ok)
+            if keep.size == 0:
+                return best, None
+            w, node = _ranges(c0[node[keep]], cc[node[keep]])
+            owner = owner[keep][w]
+        g = T12[owner]
+        uu = np.einsum("mij,mj->im", g[:, :9].reshape(-1, 3, 3), self._points[node]) + g[:, 9:].T
+        E = f.lookup(uu)[0]
+        seg = np.flatnonzero(np.r_[True, owner[1:] != owner[:-1]])
+        so = owner[seg]
+        best[so] = np.minimum(best[so], np.minimum.reduceat(E, seg))
+        return best, (owner, uu.T * f.voxel + f.origin, E, seg)
+
+    # -- the query ------------------------------------------------------------------------
+    def query(self, P) -> GroupClearance:
+        """GroupClearance of N configurations given their link poses P (N, n+1, 4, 4)
+        (`chain.link_poses`): distance (N, G), robot_point and body_point (N, G, 3)."""
+        import fcl
+
+        P = np.asarray(P, float)
+        N, U = P.shape[0], len(self._parts)
+        Tp = P[:, self._parent]
+        f = self.field
+        T12 = np.concatenate([Tp[..., :3, :3].reshape(N * U, 9) * (1.0 / f.voxel),
+                              (Tp[..., :3, 3].reshape(N * U, 3) - f.origin) * (1.0 / f.voxel)], axis=1)
+        est, fin = self._estimate(T12, N)
+        c = self._tiles(N)
+        d = np.full(N * U, np.inf)  # per owner: result distance (inf: nothing below its cap)
+        pr = np.full((N * U, 3), np.nan)
+        pb = np.full((N * U, 3), np.nan)
+        sc = self.scene
+        # exact FCL for the parts estimated nearer than `near`
+        fb = np.flatnonzero(est < c["near"])
+        for o in fb:
+            part = self._parts[o % U]
+            T = P[o // U, part.parent]
+            if c["co"][o]:
+                part.place(T)
+                if fcl.collide(part.convex, sc._body, sc._creq):
+                    d[o] = 0.0
+                self.stats["collides"] += 1
+                continue
+            self.stats["fallbacks"] += 1
+            d[o], a, b = sc._exact(part, T, True)
+            if a is not None:
+                pr[o], pb[o] = a, b
+        if fin is not None:
+            self._finish(fin, est, c, d, pr, pb)
+        # a part estimated below its cap whose finest samples were all pruned (the field's
+        # slope can exceed 1 between cluster levels): the exact answer, rarely needed
+        for o in np.flatnonzero((est >= c["near"]) & (est < c["cap"]) & ~c["co"] & np.isinf(d)):
+            part = self._parts[o % U]
+            self.stats["fallbacks"] += 1
+            d[o], a, b = sc._exact(part, P[o // U, part.parent], True)
+            if a is not None:
+                pr[o], pb[o] = a, b
+        dist, rp, bp = self._groups(d.reshape(N, U), pr.reshape(N, U, 3), pb.reshape(N, U, 3))
+        self.stats["queries"] += 1
+        self.stats["configs"] += N
+        return GroupClearance(dist, rp, bp)
+
+    def _finish(self, fin, est, c, d, pr, pb) -> None:
+        """Distances and points (in place, per owner) of the parts estimated in [near, cap):
+        exact point distances of the best `top_k` points below `refine`, else the field."""
+        owner, X, E, seg = fin
+        eo = est[owner]
+        # only points within the slack of their part's best sample can be among its top_k
+        lo = np.repeat(np.minimum.reduceat(E, seg), np.diff(np.r_[seg, len(E)]))
+        sel = np.flatnonzero((eo >= c["near"][owner]) & (eo < c["cap"][owner]) & (E <= lo + 2 * self.slack))
+        if sel.size == 0:
+            return
+        owner, X, E = owner[sel], X[sel], E[sel]
+        order = np.argsort(owner + np.minimum(E, 0.999))  # by owner, then estimate (E < 1 m)
+        owner, X = owner[order], X[order]
+        new = np.r_[True, owner[1:] != owner[:-1]]
+        starts = np.flatnonzero(new)
+        rank = np.arange(len(owner)) - np.repeat(starts, np.diff(np.r_[starts, len(owner)]))
+        near = est[owner] < self.refine
+        ref = np.flatnonzero(near & (rank < self.top_k))
+        if ref.size:
+            ro, rx = owner[ref], X[ref]
+            dr, C = self._exact_points(rx)
+            k = np.argsort(ro + np.minimum(dr, 0.999))
+            ro, dr, rx, C = ro[k], dr[k], rx[k], C[k]
+            s = np.flatnonzero(np.r_[True, ro[1:] != ro[:-1]])
+            w = ro[s]
+            d[w], pr[w], pb[w] = dr[s], rx[s], C[s]
+            self.stats["refined"] += len(w)
+        grid = np.flatnonzero(~near & new)
+        if grid.size:
+            go, gx = owner[grid], X[grid]
+            _, g = self.field.query(gx)
+            n = np.linalg.norm(g, axis=1, keepdims=True)
+            d[go], pr[go] = est[go], gx
+            pb[go] = gx - est[go][:, None] * g / np.maximum(n, 1e-12)
+
+    def _exact_points(self, X: np.ndarray):
+        """Exact distances (M,) of world points X (M, 3) to the body and their closest body
+        points (M, 3): libigl's AABB tree, in chunks of `_IGL_CHUNK` points (libigl turns
+        to threads on larger calls, which costs more than it saves at this size)."""
+        d = np.empty(len(X))
+        C = np.empty((len(X), 3))
+        for a in range(0, len(X), _IGL_CHUNK):
+            d2, _, c = self._tree.squared_distance(self._V, self._F, np.ascontiguousarray(X[a:a + _IGL_CHUNK]))
+            d[a:a + _IGL_CHUNK], C[a:a + _IGL_CHUNK] = np.sqrt(np.maximum(d2, 0.0)), c
+        return d, C
+
+    def _groups(self, d, pr, pb):
+        """Per group the nearest of its parts: (N, G) distances (cap when none is below
+        it) and (N, G, 3) points (NaN then)."""
+        N = d.shape[0]
+        dd = np.where(self._member[None], d[:, None, :], np.inf)  # (N, G, U)
+        k = np.argmin(dd, axis=2)
+        dm = np.take_along_axis(dd, k[..., None], axis=2)[..., 0]
+        hit = dm < self._cap
+        rows = np.arange(N)[:, None]
+        dist = np.where(hit, dm, self._cap)
+        rp = np.where(hit[..., None], pr[rows, k], np.nan)
+        bp = np.where(hit[..., None], pb[rows, k], np.nan)
+        return dist, rp, bp

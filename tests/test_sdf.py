@@ -1,0 +1,246 @@
+"""The body distance field (`BodyField`) and the batched clearance features
+(`BatchClearance`) against the exact FCL features (`SceneClearance`) on the three example
+cells, the field's disk cache and its memory on a 50k-triangle door-scale body."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import igl
+import numpy as np
+import pytest
+import trimesh
+
+from seamgen.collision.groups import SceneClearance
+from seamgen.collision.sdf import BatchClearance, BodyField, cache_dir, field_key
+
+ROOT = Path(__file__).resolve().parents[1]
+CELLS = ("door_inner", "wheel_arch", "roof_ditch")
+CONFIGS = 1000  # random configurations near each body
+NEAR_TOL = 0.5e-3  # m: |batch - FCL| where FCL is below 20 mm (the brief's tolerance)
+NEAR_ZONE = 0.020  # m
+# m: beyond 20 mm: measured ≤ 0.22 mm with exact point distances up to the cap (the default,
+# benchmarks/results/sdf.json) and ≤ 0.80 mm with the field's own estimate from 20 mm on
+# (`refine` = 20 mm), over the three cells; asserted with margin
+FAR_TOL = 1.5e-3
+BODY_POINT_TOL = 2.5e-3  # m: a reported body point lies this close to the body (field zone)
+
+
+def seam_configs(wc, scene) -> np.ndarray:
+    """Joint configurations following every seam leg: IK of each reference frame (rotated
+    by the start's spin about the nozzle axis), warm-started from the previous one."""
+    from seamgen.rl.env import start_configs
+
+    out = []
+    for leg, st in zip(wc.legs, start_configs(wc, scene)):
+        Rz = np.eye(4)
+        c, s = np.cos(st.spin), np.sin(st.spin)
+        Rz[:2, :2] = [[c, -s], [s, c]]
+        q = st.q
+        for F in leg.frames:
+            r = wc.chain.ik(F @ Rz, q)
+            if np.all(np.isfinite(r.q)):
+                q = r.q
+            out.append(q)
+    return np.array(out)
+
+
+def feature_groups(wc) -> dict:
+    """The learning environment's groups (seamgen.rl.env GROUPS + REST_LINKS) as part names:
+    features capped at 50 mm, the rest links at the penalty margin (clearance + 5 mm)."""
+    from seamgen.collision.shapes import tool_meshes
+    from seamgen.rl.env import GROUPS, REST_LINKS
+
+    names = wc.robot.link_names
+    tools = tool_meshes(wc.cell.tool, wc.chain.tcp)
+    margin = (wc.cell.process.clearance_mm + 5.0) * 1e-3
+
+    def resolve(parts):
+        return tuple(p if isinstance(p, str) else names[p] for p in parts
+                     if (p in tools if isinstance(p, str) else p < len(names)))
+
+    groups = {g: (resolve(parts), 0.05) for g, (parts, _) in GROUPS.items()}
+    for i in REST_LINKS:
+        groups[f"rest{i}"] = (resolve((i,)), margin)
+    return groups
+
+
+def curved_panel(faces: int = 50_000, size=(1.2, 1.0)) -> trimesh.Trimesh:
+    """A doubly curved door-scale sheet of about `faces` triangles (metres)."""
+    nx = int(np.sqrt(faces / 2 * size[0] / size[1]))
+    ny = int(faces / 2 / nx)
+    X, Y = np.meshgrid(np.linspace(0, size[0], nx + 1), np.linspace(0, size[1], ny + 1), indexing="ij")
+    Z = 0.06 * np.cos(2.5 * X) * np.cos(2.0 * Y) + 0.15 * (X / size[0]) ** 2
+    V = np.c_[X.ravel() + 1.0, Y.ravel() - 0.5, Z.ravel() + 0.5]
+    i = np.arange(V.shape[0]).reshape(nx + 1, ny + 1)
+    a, b, c, d = i[:-1, :-1].ravel(), i[1:, :-1].ravel(), i[1:, 1:].ravel(), i[:-1, 1:].ravel()
+    return trimesh.Trimesh(V, np.r_[np.c_[a, b, c], np.c_[a, c, d]], process=False)
+
+
+@pytest.fixture(scope="module")
+def cache(tmp_path_factory):
+    """$SEAMGEN_CACHE pointing at a fresh folder for the whole module."""
+    path = tmp_path_factory.mktemp("seamgen-cache")
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("SEAMGEN_CACHE", str(path))
+        yield path
+
+
+@pytest.fixture(scope="module")
+def comparisons(cache):
+    """Per cell: FCL and batch features of CONFIGS configurations near the body (seam
+    following + joint noise of 0, 0.02, 0.05 or 0.1 rad)."""
+    from seamgen.plan.stage import make_scene
+    from seamgen.workcell import load_workcell
+
+    out = {}
+    rng = np.random.default_rng(11)
+    for name in CELLS:
+        wc = load_workcell(None, None, ROOT / "cells" / name / "cell.yaml")
+        scene = make_scene(wc)
+        groups = feature_groups(wc)
+        field = BodyField.build(wc.body)
+        assert not field.loaded  # a fresh cache
+        batch = BatchClearance(scene, groups, field)
+        exact = SceneClearance(scene, groups)
+        Q0 = seam_configs(wc, scene)
+        noise = rng.choice([0.0, 0.02, 0.05, 0.1], CONFIGS)[:, None]
+        Q = np.clip(Q0[rng.integers(0, len(Q0), CONFIGS)] + noise * rng.normal(size=(CONFIGS, wc.chain.n)),
+                    wc.chain.lower, wc.chain.upper)
+        P = wc.chain.link_poses(Q)
+        ref = []
+        for q, p in zip(Q, P):
+            exact.set_state(q, link_poses=p)
+            ref.append(exact.query())
+        got = [batch.query(P[s:s + 16]) for s in range(0, CONFIGS, 16)]
+        out[name] = {
+            "wc": wc, "batch": batch, "scene": scene, "groups": groups, "field": field, "P": P,
+            "D": np.array([r.distance for r in ref]),
+            "B": np.concatenate([g.distance for g in got]),
+            "rp": np.concatenate([g.robot_point for g in got]),
+            "bp": np.concatenate([g.body_point for g in got]),
+            "cap": np.broadcast_to(batch._cap, (CONFIGS, len(batch.names))),
+        }
+    return out
+
+
+@pytest.mark.parametrize("name", CELLS)
+def test_near_contact_features_agree_with_fcl(comparisons, name):
+    c = comparisons[name]
+    D, B, cap = c["D"], c["B"], c["cap"]
+    near = (D < NEAR_ZONE) & (D < cap)  # FCL below 20 mm and below the group's cap
+    assert near.sum() >= 150, "too few groups near contact to say anything"
+    assert (D <= 0).sum() >= 100, "too few contacts"
+    err = np.abs(B - D)[near]
+    assert err.max() <= NEAR_TOL, f"max |batch - fcl| {err.max() * 1e3:.3f} mm near contact"
+    np.testing.assert_array_equal(B <= 0, D <= 0)  # contact: never missed, never invented
+
+
+@pytest.mark.parametrize("name", CELLS)
+def test_far_features_are_capped_consistently(comparisons, name):
+    c = comparisons[name]
+    D, B, cap = c["D"], c["B"], c["cap"]
+    far = D >= NEAR_ZONE
+    assert far.sum() > 0
+    assert np.abs(np.minimum(B, cap) - np.minimum(D, cap))[far].max() <= FAR_TOL
+    assert (B <= cap).all()  # never above the cap
+    capped = B == cap  # "nothing nearer than the cap": exactly the cap and no points
+    assert np.isnan(c["rp"][capped]).all() and np.isnan(c["bp"][capped]).all()
+    measured = ~capped  # points everywhere else but on the contact-only nozzle (a boolean test)
+    measured[:, c["batch"].names.index("nozzle")] = False
+    assert np.isfinite(c["rp"][measured]).all() and np.isfinite(c["bp"][measured]).all()
+    # where FCL says nothing is nearer than the cap, so does the batch (within the tolerance)
+    assert (B[D >= cap] >= cap[D >= cap] - FAR_TOL).all()
+
+
+@pytest.mark.parametrize("name", CELLS)
+def test_nearest_points_are_on_the_body_and_that_far_apart(comparisons, name):
+    c = comparisons[name]
+    B, cap, rp, bp = c["B"], c["cap"], c["rp"], c["bp"]
+    free = (B > 0) & (B < cap)
+    assert free.sum() > 100
+    gap = np.linalg.norm(rp - bp, axis=-1)[free]
+    np.testing.assert_allclose(gap, B[free], atol=1e-6)
+    body = c["wc"].body
+    d2, _, _ = igl.point_mesh_squared_distance(bp[free], np.asarray(body.vertices, float), np.asarray(body.faces))
+    on_body = np.sqrt(d2)
+    assert on_body.max() <= BODY_POINT_TOL
+    exact_zone = (B[free] < NEAR_ZONE)  # FCL or libigl points there
+    assert on_body[exact_zone].max() <= 1e-5
+
+
+def test_the_field_alone_answers_beyond_refine_within_the_far_tolerance(comparisons):
+    """With exact point distances only below 20 mm, the features from 20 mm to the cap are
+    the field's trilinear estimate: within FAR_TOL of FCL, the body point on the body."""
+    c = comparisons["wheel_arch"]
+    batch = BatchClearance(c["scene"], c["groups"], c["field"], refine=NEAR_ZONE)
+    P, D, cap = c["P"], c["D"], c["cap"]
+    got = [batch.query(P[s:s + 16]) for s in range(0, len(P), 16)]
+    B = np.concatenate([g.distance for g in got])
+    bp = np.concatenate([g.body_point for g in got])
+    near = (D < NEAR_ZONE) & (D < cap)
+    assert np.abs(B - D)[near].max() <= NEAR_TOL
+    grid = (B >= NEAR_ZONE + 0.005) & (B < cap)  # answered by the field
+    assert grid.sum() > 50
+    assert np.abs(np.minimum(B, cap) - np.minimum(D, cap))[D >= NEAR_ZONE].max() <= FAR_TOL
+    body = c["wc"].body
+    d2, _, _ = igl.point_mesh_squared_distance(bp[grid], np.asarray(body.vertices, float), np.asarray(body.faces))
+    assert np.sqrt(d2).max() <= BODY_POINT_TOL
+
+
+def test_the_nozzle_is_contact_only(comparisons):
+    c = comparisons["door_inner"]
+    g = c["batch"].names.index("nozzle")
+    assert set(np.unique(c["B"][:, g])) <= {0.0, 0.05}
+    assert (c["B"][:, g] == 0).sum() > 10
+
+
+def test_field_query_matches_libigl_and_is_band_outside():
+    mesh = trimesh.creation.icosphere(subdivisions=3, radius=0.1)
+    f = BodyField.build(mesh, cache=False)
+    rng = np.random.default_rng(3)
+    dirs = rng.normal(size=(4000, 3))
+    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    P = dirs * rng.uniform(0.11, 0.30, (4000, 1))
+    d2, _, _ = igl.point_mesh_squared_distance(P, np.asarray(mesh.vertices, float), np.asarray(mesh.faces))
+    exact = np.sqrt(d2)
+    d, g = f.query(P)
+    inside = exact < f.band - 0.01
+    assert np.abs(d - exact)[inside].max() < 0.5 * f.voxel  # trilinear of exact corner values
+    far = exact > f.band + f.voxel * np.sqrt(3)  # all eight corners beyond the band
+    assert (d[far] == f.band).all() and (g[far] == 0).all()
+    away = inside & (exact > 0.01)  # the gradient points away from the sphere there
+    assert (np.einsum("ij,ij->i", g[away], dirs[away]) > 0.95).all()
+    assert (f.estimate(P[far]) <= exact[far] + 1e-9).all()  # a lower bound beyond the band
+
+
+def test_the_cache_loads_the_same_field_and_keys_by_mesh(cache):
+    mesh = trimesh.creation.icosphere(subdivisions=4, radius=0.15)
+    t0 = time.perf_counter()
+    a = BodyField.build(mesh)
+    cold = time.perf_counter() - t0
+    assert not a.loaded and (cache_dir() / f"{a.key}.npz").exists()
+    assert not [p for p in cache_dir().iterdir() if p.name.endswith(".tmp")]  # written atomically
+    t0 = time.perf_counter()
+    b = BodyField.build(mesh)
+    warm = time.perf_counter() - t0
+    assert b.loaded and warm < cold
+    for k in ("index", "centre", "values", "origin"):
+        np.testing.assert_array_equal(getattr(a, k), getattr(b, k))
+    P = np.random.default_rng(0).uniform(-0.2, 0.2, (500, 3))
+    np.testing.assert_array_equal(a.query(P)[0], b.query(P)[0])
+    moved = mesh.copy()
+    moved.vertices[0] += 1e-4
+    assert field_key(moved.vertices, moved.faces, voxel=a.voxel, band=a.band, brick=a.brick, reach=a.reach) != a.key
+    assert field_key(mesh.vertices, mesh.faces, voxel=a.voxel / 2, band=a.band, brick=a.brick, reach=a.reach) != a.key
+    c = BodyField.build(moved)
+    assert not c.loaded and c.key != a.key
+
+
+def test_a_50k_triangle_door_fits_in_200_mb():
+    mesh = curved_panel(50_000)
+    assert 49_000 <= len(mesh.faces) <= 51_000
+    f = BodyField.build(mesh, cache=False)
+    assert f.nbytes <= 200e6
+    assert f.bricks > 1000  # the band really is covered
