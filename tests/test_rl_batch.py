@@ -75,11 +75,13 @@ def batch_run(wc, scene, starts, cfg, seeds, actions):
     return np.array(O), np.array(R), np.array(D), T
 
 
-@pytest.mark.parametrize("action", ["residual", "cartesian"])
-def test_batched_env_matches_the_scalar_env_for_500_steps(wheel, action):
+@pytest.mark.parametrize("action,backend", [("residual", "sdf"), ("cartesian", "sdf"), ("residual", "fcl")])
+def test_batched_env_matches_the_scalar_env_for_500_steps(wheel, action, backend):
+    """Clearance included: both envs query the same back end (the batched one N
+    configurations at a time, the scalar one a single one)."""
     wc, scene, starts = wheel
     assert len(wc.legs) > 1  # resets draw a leg: the per-env random streams are compared too
-    cfg = EnvConfig(action=action, start_noise_rad=2e-3)
+    cfg = EnvConfig(action=action, start_noise_rad=2e-3, clearance_backend=backend)
     n = 4
     rng = np.random.default_rng(7)
     # small actions keep most episodes alive for a while, with a few failing ones mixed in

@@ -49,7 +49,10 @@ class ActionScales(_Frozen):
 class EnvConfig(_Frozen):
     action: ActionKind = "residual"
     lookahead_mm: tuple[float, ...] = (10.0, 25.0, 50.0)  # look-ahead points, extrapolated past the seam end
-    clearance_backend: Literal["fcl", "sdf", "bullet"] = "fcl"  # fcl measured 3-10x faster than bullet (docs/learn.md)
+    # sdf: the body's distance field culls, exact distances near the body (3.7-7.5x faster
+    # than fcl per configuration in a batch, within 0.5 mm of it near contact); fcl: exact
+    # FCL distances, one configuration at a time; bullet: pybullet (docs/learn.md)
+    clearance_backend: Literal["fcl", "sdf", "bullet"] = "sdf"
     query_cap_mm: float = 50.0  # clearance features are capped here (pybullet slows sharply beyond ~5 cm)
     drift_mm: float = 10.0  # episode ends when the TCP is this far from the target
     axis_drift_deg: float = 10.0  # ... or the nozzle axis this far off
@@ -63,8 +66,11 @@ class EnvConfig(_Frozen):
 class PPOConfig(_Frozen):
     """Defaults measured in the prototype on a KR 16 (docs/learn.md, "Training")."""
 
-    n_envs: int = Field(4, ge=1)
-    n_steps: int = Field(512, ge=8)  # per env: 512 beat 128 and 2048
+    # 64 envs x 32 steps (the same 2048-step rollout as the old 4 x 512): the batched env's
+    # cost per call is mostly fixed, so wide batches are cheap; every setting of the sweep
+    # reached the gate at the same step (docs/benchmarks.md, "Training throughput")
+    n_envs: int = Field(64, ge=1)
+    n_steps: int = Field(32, ge=8)  # per env
     batch_size: int = Field(256, ge=8)
     n_epochs: int = Field(10, ge=1)
     gamma: float = 0.9  # 0.9 beat 0.99 for every action space (~2x fewer steps)

@@ -457,6 +457,9 @@ def make_clearance_sim(wc, cap: float, margin: float, backend: str = "fcl", scen
     return SceneClearance(_scene(wc, scene), groups)
 
 
+_SHARED: dict = {}  # the BatchClearance of the last scene (training, evaluation and rollout share it)
+
+
 def make_batch_clearance(wc, cap: float, margin: float, backend: str = "fcl", scene=None):
     """The batched clearance of BatchSeamEnv: query(P (N, n+1, 4, 4)) -> GroupClearance of
     (N, G) arrays. "fcl": the exact SceneClearance, one configuration after the other;
@@ -467,7 +470,12 @@ def make_batch_clearance(wc, cap: float, margin: float, backend: str = "fcl", sc
     if backend == "sdf":
         from seamgen.collision.sdf import BatchClearance
 
-        return BatchClearance(_scene(wc, scene), groups)
+        scene = _scene(wc, scene)
+        key = (scene, repr(groups))  # one per scene and groups: its set-up takes seconds
+        if key not in _SHARED:
+            _SHARED.clear()  # the last scene's only: a process trains one cell at a time
+            _SHARED[key] = BatchClearance(scene, groups)
+        return _SHARED[key]
     if backend != "fcl":
         raise ValueError(f"the batched environment has no {backend!r} clearance backend (fcl or sdf)")
     return ExactBatch(SceneClearance(_scene(wc, scene), groups))
