@@ -51,7 +51,7 @@ def learn(
     cell: Optional[Path] = typer.Option(None, "--cell", help="Cell YAML"),
     robot: Optional[str] = typer.Option(None, "--robot", help="Built-in robot name or URDF path (overrides the cell)"),
     timesteps: Optional[int] = typer.Option(None, "--timesteps", min=1, help="Training budget in env steps (default 40000)"),
-    envs: Optional[int] = typer.Option(None, "--envs", min=1, help="Parallel environments (default 4)"),
+    envs: Optional[int] = typer.Option(None, "--envs", min=1, help="Environments stepped in one batch (default 64)"),
     seed: Optional[int] = typer.Option(None, "--seed", help="Random seed (default 0)"),
     init_from: Optional[Path] = typer.Option(None, "--init-from", help="Warm start: fine-tune this policy (RUN or POLICY folder)"),
     load: Optional[Path] = typer.Option(None, "--load", help="Skip training: roll out this policy (RUN or POLICY folder)"),
