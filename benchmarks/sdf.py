@@ -9,11 +9,13 @@ side by side in one run. Writes benchmarks/results/sdf.json and prints tables.
    surface samples (approximate), the grid lookup; open3d / pysdf are not installed.
 2. Voxel size: build time, memory and trilinear error of door_inner's field per voxel.
 3. Per example cell: field build (cold) and cache load, memory, BatchClearance set-up,
-   per-configuration query time at N = 8 / 16 / 32 vs SceneClearance on seam-following
+   per-configuration query time at N = 8 / 16 / 32 / 64 vs SceneClearance on seam-following
    states (medians of repeats, CPU time, interleaved), fallbacks and exact refinements per
    configuration, and the error vs FCL by FCL distance band on 1,500 configurations with
    joint noise 0 / 0.02 / 0.05 / 0.1 rad.
 4. A synthetic 50k-triangle door-scale panel: build time and memory.
+5. The numba kernels' compile time: the first query in a fresh interpreter with an empty
+   numba cache (cold, as in a fresh clone) and with the cache written (warm).
 """
 
 from __future__ import annotations
@@ -221,7 +223,7 @@ def cell_row(name: str, repeats: int, noisy: int) -> dict:
                 batch.query(P[s:s + N])
         return go
 
-    t_scene, t_batch = [], {8: [], 16: [], 32: []}
+    t_scene, t_batch = [], {8: [], 16: [], 32: [], 64: []}
     for _ in range(repeats):
         t_scene.append(cpu_median(run_scene, 1))
         for N, ts in t_batch.items():
@@ -267,6 +269,33 @@ def cell_row(name: str, repeats: int, noisy: int) -> dict:
     return row
 
 
+def numba_compile() -> dict:
+    """Seconds of the first BatchClearance query in a fresh interpreter with an empty numba
+    cache (cold: compiles `sdfkernels`, as in a fresh clone) and again (warm: cache load),
+    on roof_ditch (its field taken from the disk cache)."""
+    import subprocess
+    import sys
+
+    code = ("import time, numpy as np; from pathlib import Path; import sys; sys.path.insert(0, {!r})\n"
+            "from sdf import seam_configs, feature_groups, ROOT\n"
+            "from seamgen.collision.sdf import BatchClearance, BodyField\n"
+            "from seamgen.plan.stage import make_scene\nfrom seamgen.workcell import load_workcell\n"
+            "wc = load_workcell(None, None, ROOT / 'cells' / 'roof_ditch' / 'cell.yaml'); scene = make_scene(wc)\n"
+            "b = BatchClearance(scene, feature_groups(wc), BodyField.build(wc.body))\n"
+            "P = wc.chain.link_poses(seam_configs(wc, scene)[:16])\n"
+            "t0 = time.perf_counter(); b.query(P); t1 = time.perf_counter(); b.query(P)\n"
+            "print(t1 - t0, time.perf_counter() - t1)\n").format(str(ROOT / "benchmarks"))
+    out = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        env = dict(os.environ, NUMBA_CACHE_DIR=tmp, SEAMGEN_CACHE=os.path.join(tmp, "fields"))
+        for tag in ("cold", "warm"):
+            r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+            first, second = map(float, r.stdout.split())
+            out[f"{tag}_first_query_s"] = round(first, 3)
+        out["later_query_s"] = round(second, 4)
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true", help="fewer repeats and points")
@@ -281,12 +310,15 @@ def main() -> None:
             print(f"  {k:40s} {v['pts_per_s']:>12,} pts/s  exact={v['exact']}")
     print("voxel size (door_inner body)")
     out["voxel_sizes"] = voxel_sizes(door, (0.004, 0.005, 0.006) if args.quick else (0.003, 0.004, 0.005, 0.006))
+    out["numba_compile"] = numba_compile()
+    print(f"numba: {out['numba_compile']}")
     out["cells"] = []
     for name in CELLS:
         r = cell_row(name, repeats, noisy)
         out["cells"].append(r)
         print(f"{name}: build {r['field_build_s']} s, load {r['field_load_s']} s, {r['field_mb']} MB, "
-              f"scene {r['scene_us_per_config']} us/config, batch N16 {r['batch_N16_us_per_config']} us/config, "
+              f"scene {r['scene_us_per_config']} us/config, batch N16 / N64 {r['batch_N16_us_per_config']} / "
+              f"{r['batch_N64_us_per_config']} us/config, "
               f"fallbacks {r['seam_fallbacks_per_config']}/config, errors {r['error_vs_fcl']}")
     panel = curved_panel(50_000)
     t0 = time.perf_counter()

@@ -8,14 +8,15 @@ The field (measured: docs/benchmarks.md "Clearance features at batch speed (issu
 ---------------------------------------------------------------------------------------
 Exact unsigned distances (libigl `point_mesh_squared_distance`, ~0.2-0.5 M points/s on 2
 cores) at the corners of a 5 mm grid, kept in 8³-voxel bricks only where the body is within
-`band` (60 mm), trilinear in between: ~3 M lookups/s in numpy. Its error (≤ 1 mm from 5 mm
+`band` (60 mm), trilinear in between: ~3 M lookups/s in numpy (`BodyField.lookup`), ~20-50 ns
+per lookup in the compiled cluster walk (`seamgen.collision.sdfkernels`). Its error (≤ 1 mm from 5 mm
 on; up to half a voxel at the surface, where |d| has its kink) is why the field only *culls
 and ranks*: the reported distances come from exact point distances (libigl) or from FCL.
 4 mm voxels halve the error but take twice the build time; the 5 mm field of a door is
 ~4-9 MB and builds in 3-5 s, once per body (cached on disk by the mesh's sha256).
 
-Size: one module for the field and its one client (~600 lines): the batch query walks the
-field's brick layout directly."""
+Size: one module for the field and its one client (~600 lines): the batch query hands the
+field's brick layout to the compiled walk (`sdfkernels.estimate`) directly."""
 
 from __future__ import annotations
 
@@ -292,13 +293,6 @@ _IGL_CHUNK = 24  # points per libigl call at query time
 TOP_CLUSTERS = 24  # finest clusters per part evaluated point by point (0: all that may hold the minimum)
 
 
-def _ranges(starts: np.ndarray, counts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(item -> which range, flat index) for the concatenated ranges [start, start+count)."""
-    which = np.repeat(np.arange(len(starts)), counts)
-    first = np.cumsum(counts) - counts
-    return which, np.arange(int(counts.sum())) - np.repeat(first - starts, counts)
-
-
 def _cluster(X: np.ndarray, cell: float, factors=(3, 3)):
     """Points X (K, 3) sorted into nested grid clusters: returns the sorted points and, per
     level from coarsest to finest, (rep (C, 3), radius (C,), child start, child count);
@@ -374,7 +368,8 @@ class BatchClearance:
     at its representative point minus its radius is below the cap and below the best
     distance found for the part + `slack`; of the finest clusters it keeps the
     `top_clusters` best (a gun parallel to the sheet ties over hundreds of them). The part's
-    estimate is the smallest field distance over the surviving points. Then per part:
+    estimate is the smallest field distance over the surviving points (the walk is compiled:
+    `sdfkernels.estimate`, one owner = (configuration, part) at a time). Then per part:
 
     * estimate ≥ cap: nothing nearer than the cap;
     * estimate < `near` (per part, see below): the exact FCL answer (`CollisionScene._exact`;
@@ -430,10 +425,11 @@ class BatchClearance:
         # a contact-only part matters only below `near`
         self._thr = np.where(self._contact_only, self._near, np.maximum(self._ucap, self._near))
         # sampled hulls in nested clusters, concatenated over parts
-        pts, levels, top = [], [[] for _ in range(len(factors) + 1)], []
+        pts, levels, top, width = [], [[] for _ in range(len(factors) + 1)], [], 1
         for p, sp in zip(self._parts, self._spacing):
             X, lv = _part_samples(p.hull, float(sp), cluster, tuple(factors))
             top.append((sum(len(a[0]) for a in levels[0]), len(lv[0][0])))
+            width = max([width, len(X)] + [len(a[0]) for a in lv])
             for li, (rep, rad, c0, cc) in enumerate(lv):
                 off = sum(len(a) for a in pts) if li == len(lv) - 1 else sum(len(a[0]) for a in levels[li + 1])
                 levels[li].append((rep, rad, c0 + off, cc))
@@ -453,6 +449,22 @@ class BatchClearance:
             self._member[g, us] = True
         self._tile_cache: dict[int, dict] = {}
         self._top = np.array(top, int).reshape(-1, 2)  # per part: first top-level cluster, count
+        # the kernel's tables (`sdfkernels.estimate`): per part floats and ints, the levels
+        # concatenated, the field's lookup constants
+        co = self._contact_only
+        self._kpart_f = np.column_stack([self._c1, self._r1, self._thr, np.where(co, 0.0, self.slack),
+                                         self._near, self._ucap]).reshape(-1, 8)
+        self._kpart_i = np.column_stack([co.astype(np.int64), self._top]).reshape(-1, 3).astype(np.int64)
+        self._klevels = (np.ascontiguousarray(np.concatenate([lv[0][:, :3] for lv in self._levels])),
+                         np.concatenate([lv[0][:, 3] for lv in self._levels]),
+                         np.concatenate([lv[1] for lv in self._levels]).astype(np.int64),
+                         np.concatenate([lv[2] for lv in self._levels]).astype(np.int64),
+                         np.cumsum([0] + [len(lv[1]) for lv in self._levels]).astype(np.int64),
+                         np.array(self._bound, np.bool_))
+        f = self.field
+        self._kfield = np.array([*f._umax[:, 0], f._cstride[0], f._cstride[1], f.brick, f.voxel, f._shift], float)
+        self._width = int(width)
+        self._co_list = co.tolist()
         V = np.ascontiguousarray(scene.body.vertices, dtype=np.float64)
         self._lo, self._hi = V.min(axis=0), V.max(axis=0)
         F = np.ascontiguousarray(scene.body.faces, dtype=np.int64)
@@ -475,69 +487,23 @@ class BatchClearance:
         """Per-owner constants for a batch of N (owner = n*U + u), cached per N."""
         c = self._tile_cache.get(N)
         if c is None:
-            co = np.tile(self._contact_only, N)
-            c = {"co": co, "c1": np.tile(self._c1, (N, 1)), "r1": np.tile(self._r1, N),
-                 "thr": np.tile(self._thr, N), "slack": np.where(co, 0.0, self.slack),
-                 "cap": np.tile(self._ucap, N), "near": np.tile(self._near, N)}
+            c = {"co": np.tile(self._contact_only, N), "cap": np.tile(self._ucap, N), "near": np.tile(self._near, N)}
             self._tile_cache[N] = c
         return c
 
-    def _estimate(self, T12, N):
+    def _estimate(self, T12):
         """Per owner (config n, part u, flattened as n*U+u; T12 (N*U, 12) its rotation and
         translation into the field's voxel units): the estimate (N*U,), inf when nothing is
-        below the part's threshold; and the finest surviving items (owner, world points
-        (M, 3), estimates, segment starts), grouped by owner, or None."""
-        f, c = self.field, self._tiles(N)
-        R, t = T12[:, :9].reshape(-1, 3, 3), T12[:, 9:]
-        u1 = np.einsum("mij,mj->im", R, c["c1"]) + t.T
-        c1 = u1.T * f.voxel + f.origin
-        box = np.linalg.norm(np.maximum(np.maximum(self._lo - c1, c1 - self._hi), 0.0), axis=1)
-        d1, _, low = f.lookup(u1, bound=True)
-        lb = np.maximum(np.maximum(d1, low), box) - c["r1"]
-        # contact-only parts (the nozzle) go to fcl.collide straight from the sphere bound
-        best = np.where(c["co"], lb, np.inf)
-        alive = np.flatnonzero((lb < c["thr"] + c["slack"]) & ~c["co"])
-        if alive.size == 0:
-            return best, None
-        u = alive % len(self._parts)
-        w, node = _ranges(self._top[u, 0], self._top[u, 1])
-        owner = alive[w]
-        thr, slack, near = c["thr"], c["slack"], c["near"]
-        last = len(self._levels) - 1
-        for li, (rep, c0, cc) in enumerate(self._levels):
-            g, x = T12[owner], rep[node]
-            uu = np.einsum("mij,mj->im", g[:, :9].reshape(-1, 3, 3), x[:, :3]) + g[:, 9:].T
-            E, _, low = f.lookup(uu, bound=self._bound[li])
-            if low is not None:
-                E = np.maximum(E, low)
-            seg = np.flatnonzero(np.r_[True, owner[1:] != owner[:-1]])
-            so = owner[seg]
-            best[so] = np.minimum(best[so], np.minimum.reduceat(E, seg))
-            # keep a cluster that may hold a point below the threshold and the part's best
-            # (+ slack); a part already below `near` gets the exact answer: no more levels
-            lim = np.where(best >= near, np.minimum(thr, best) + slack, -np.inf)
-            lb = E - x[:, 3]
-            ok = lb < lim[owner]
-            if li == last and self.top_clusters:
-                # of the finest clusters keep the `top_clusters` best representatives per
-                # part (a part parallel to the sheet ties over hundreds of clusters), and
-                # every cluster that may reach below `near` (contact is never pruned)
-                order = np.argsort(owner + np.minimum(E, 0.999))  # by owner, then estimate
-                rank = np.empty(len(order), np.int64)
-                rank[order] = np.arange(len(order)) - np.repeat(seg, np.diff(np.r_[seg, len(order)]))
-                ok &= (rank < self.top_clusters) | (lb < near[owner])
-            keep = np.flatnonzero(ok)
-            if keep.size == 0:
-                return best, None
-            w, node = _ranges(c0[node[keep]], cc[node[keep]])
-            owner = owner[keep][w]
-        g = T12[owner]
-        uu = np.einsum("mij,mj->im", g[:, :9].reshape(-1, 3, 3), self._points[node]) + g[:, 9:].T
-        E = f.lookup(uu)[0]
-        seg = np.flatnonzero(np.r_[True, owner[1:] != owner[:-1]])
-        so = owner[seg]
-        best[so] = np.minimum(best[so], np.minimum.reduceat(E, seg))
-        return best, (owner, uu.T * f.voxel + f.origin, E, seg)
+        below the part's threshold; and per owner in [near, cap) its best `top_k` finest
+        points (world, by estimate; (N*U, top_k, 3)) with their count (N*U,)
+        (`sdfkernels.estimate`)."""
+        from seamgen.collision.sdfkernels import estimate
+
+        f = self.field
+        reps, rads, c0s, ccs, off, bound = self._klevels
+        return estimate(np.ascontiguousarray(T12), len(self._parts), self._kpart_f, self._kpart_i, reps, rads,
+                        c0s, ccs, off, bound, self._points, self._kfield, f.origin, self._lo, self._hi, f._base,
+                        f._vals, f._centre_vox, self.top_clusters, self.top_k, self.slack, self._width)
 
     # -- the query ------------------------------------------------------------------------
     def query(self, P) -> GroupClearance:
@@ -551,18 +517,19 @@ class BatchClearance:
         f = self.field
         T12 = np.concatenate([Tp[..., :3, :3].reshape(N * U, 9) * (1.0 / f.voxel),
                               (Tp[..., :3, 3].reshape(N * U, 3) - f.origin) * (1.0 / f.voxel)], axis=1)
-        est, fin = self._estimate(T12, N)
+        est, cand, ncand = self._estimate(T12)
         c = self._tiles(N)
         d = np.full(N * U, np.inf)  # per owner: result distance (inf: nothing below its cap)
         pr = np.full((N * U, 3), np.nan)
         pb = np.full((N * U, 3), np.nan)
         sc = self.scene
         # exact FCL for the parts estimated nearer than `near`
-        fb = np.flatnonzero(est < c["near"])
-        for o in fb:
-            part = self._parts[o % U]
-            T = P[o // U, part.parent]
-            if c["co"][o]:
+        co = self._co_list
+        for o in np.flatnonzero(est < c["near"]).tolist():
+            n, u = divmod(o, U)
+            part = self._parts[u]
+            T = P[n, part.parent]
+            if co[u]:
                 part.place(T)
                 if fcl.collide(part.convex, sc._body, sc._creq):
                     d[o] = 0.0
@@ -572,8 +539,7 @@ class BatchClearance:
             d[o], a, b = sc._exact(part, T, True)
             if a is not None:
                 pr[o], pb[o] = a, b
-        if fin is not None:
-            self._finish(fin, est, c, d, pr, pb)
+        self._finish(est, cand, ncand, d, pr, pb)
         # a part estimated below its cap whose finest samples were all pruned (the field's
         # slope can exceed 1 between cluster levels): the exact answer, rarely needed
         for o in np.flatnonzero((est >= c["near"]) & (est < c["cap"]) & ~c["co"] & np.isinf(d)):
@@ -587,40 +553,30 @@ class BatchClearance:
         self.stats["configs"] += N
         return GroupClearance(dist, rp, bp)
 
-    def _finish(self, fin, est, c, d, pr, pb) -> None:
-        """Distances and points (in place, per owner) of the parts estimated in [near, cap):
-        exact point distances of the best `top_k` points below `refine`, else the field."""
-        owner, X, E, seg = fin
-        eo = est[owner]
-        # only points within the slack of their part's best sample can be among its top_k
-        lo = np.repeat(np.minimum.reduceat(E, seg), np.diff(np.r_[seg, len(E)]))
-        sel = np.flatnonzero((eo >= c["near"][owner]) & (eo < c["cap"][owner]) & (E <= lo + 2 * self.slack))
-        if sel.size == 0:
-            return
-        owner, X, E = owner[sel], X[sel], E[sel]
-        order = np.argsort(owner + np.minimum(E, 0.999))  # by owner, then estimate (E < 1 m)
-        owner, X = owner[order], X[order]
-        new = np.r_[True, owner[1:] != owner[:-1]]
-        starts = np.flatnonzero(new)
-        rank = np.arange(len(owner)) - np.repeat(starts, np.diff(np.r_[starts, len(owner)]))
-        near = est[owner] < self.refine
-        ref = np.flatnonzero(near & (rank < self.top_k))
+    def _finish(self, est, cand, ncand, d, pr, pb) -> None:
+        """Distances and points (in place, per owner) of the parts estimated in [near, cap)
+        (those with candidates): exact point distances of the `top_k` candidates below
+        `refine`, else the field at the best one."""
+        has = ncand > 0
+        ref = np.flatnonzero(has & (est < self.refine))
         if ref.size:
-            ro, rx = owner[ref], X[ref]
+            k = np.arange(self.top_k)[None, :] < ncand[ref, None]
+            ro = np.repeat(ref, ncand[ref])
+            rx = cand[ref][k]
             dr, C = self._exact_points(rx)
-            k = np.argsort(ro + np.minimum(dr, 0.999))
+            k = np.argsort(ro + np.minimum(dr, 0.999), kind="stable")
             ro, dr, rx, C = ro[k], dr[k], rx[k], C[k]
             s = np.flatnonzero(np.r_[True, ro[1:] != ro[:-1]])
             w = ro[s]
             d[w], pr[w], pb[w] = dr[s], rx[s], C[s]
             self.stats["refined"] += len(w)
-        grid = np.flatnonzero(~near & new)
+        grid = np.flatnonzero(has & (est >= self.refine))
         if grid.size:
-            go, gx = owner[grid], X[grid]
+            gx = cand[grid, 0]
             _, g = self.field.query(gx)
             n = np.linalg.norm(g, axis=1, keepdims=True)
-            d[go], pr[go] = est[go], gx
-            pb[go] = gx - est[go][:, None] * g / np.maximum(n, 1e-12)
+            d[grid], pr[grid] = est[grid], gx
+            pb[grid] = gx - est[grid][:, None] * g / np.maximum(n, 1e-12)
 
     def _exact_points(self, X: np.ndarray):
         """Exact distances (M,) of world points X (M, 3) to the body and their closest body
