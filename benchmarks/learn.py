@@ -21,6 +21,7 @@ of the run, start configurations included (the step-0 evaluation is the untraine
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import platform
 import tempfile
@@ -205,7 +206,7 @@ def batch_env_rate(wc, scene, cfg, steps: int, n_envs: int) -> float:
 
 
 def throughput(cfg, cells, steps: int, env_steps: int) -> dict:
-    """`--throughput`: SB3's ceiling (measured before and after the cells, the mean counts),
+    """`--throughput`: SB3's ceiling (measured before each cell and after the last, the median counts),
     then per cell the bare scalar env (today's reference, FCL features), the bare batched env
     and PPO on the batched env, all with the default settings; torch threads 1 vs 2 on the
     ceiling and on door_inner."""
@@ -222,10 +223,12 @@ def throughput(cfg, cells, steps: int, env_steps: int) -> dict:
     probe = BatchSeamEnv(wcs[first], start_configs(wcs[first], scenes[first], cfg.env), cfg.ppo.n_envs, cfg.env,
                          scene=scenes[first])
     spaces = (probe.observation_space, probe.action_space)
-    before = sb3_ceiling(cfg, *spaces, steps)
-    print(f"ceiling (before): {before}", flush=True)
+    sb3_ceiling(cfg, *spaces, 4096)  # warm-up: torch's and SB3's first-use costs are not SB3's rate
+    ceilings = []
     out = {"config": cfg.model_dump(mode="json"), "cells": {}}
     for name in cells:
+        ceilings.append(sb3_ceiling(cfg, *spaces, steps))
+        print(f"ceiling: {ceilings[-1]}", flush=True)
         wc, scene = wcs[name], scenes[name]
         row = {"scalar_env_steps_per_s": round(bare_env_rate(wc, scene, scalar_cfg, env_steps // 3), 1),
                "env_steps_per_s": round(batch_env_rate(wc, scene, cfg, env_steps, cfg.ppo.n_envs), 1)}
@@ -235,10 +238,11 @@ def throughput(cfg, cells, steps: int, env_steps: int) -> dict:
         row["ppo_steps_per_s"] = row["ppo"]["steps_per_s"]
         out["cells"][name] = row
         print(f"{name}: {row}", flush=True)
-    after = sb3_ceiling(cfg, *spaces, steps)
-    print(f"ceiling (after): {after}", flush=True)
-    ceiling = (before["steps_per_s"] + after["steps_per_s"]) / 2
-    out["ceiling"] = {"ppo_steps_per_s": round(ceiling, 1), "before": before, "after": after}
+    ceilings.append(sb3_ceiling(cfg, *spaces, steps))
+    print(f"ceiling: {ceilings[-1]}", flush=True)
+    ceiling = float(np.median([c["steps_per_s"] for c in ceilings]))
+    out["ceiling"] = {"ppo_steps_per_s": round(ceiling, 1), "runs": ceilings,
+                      "note": "median of runs before each cell and after the last (after a warm-up run)"}
     for row in out["cells"].values():
         row["share_of_ceiling"] = round(row["ppo_steps_per_s"] / ceiling, 3)
     threads = {}
@@ -270,7 +274,9 @@ def throughput_table(r: dict) -> str:
     return "\n".join(rows)
 
 
+LEGACY = "legacy 4x512 fcl"  # the training before the batched env: DummyVecEnv of 4 SeamEnvs, FCL features
 SWEEP = (  # (name, PPO settings over the defaults): rollout size, minibatch, epochs, width
+    (LEGACY, {"n_envs": 4, "n_steps": 512}),
     ("4x512", {"n_envs": 4, "n_steps": 512}),
     ("16x128", {"n_envs": 16, "n_steps": 128}),
     ("32x64", {"n_envs": 32, "n_steps": 64}),
@@ -280,6 +286,30 @@ SWEEP = (  # (name, PPO settings over the defaults): rollout size, minibatch, ep
     ("64x32 w128", {"n_envs": 64, "n_steps": 32, "net_arch": (128, 128)}),
     ("64x16", {"n_envs": 64, "n_steps": 16}),
 )
+
+
+@contextlib.contextmanager
+def legacy_training(on: bool):
+    """Train as before the batched env (side by side in one run): SB3's DummyVecEnv of
+    SeamEnvs and the periodic evaluation on a SeamEnv."""
+    import seamgen.rl.train as T
+
+    if not on:
+        yield
+        return
+    saved = T.make_venv, T.make_eval_env
+
+    def venv(wc, scene, starts, cfg, n_envs):
+        from stable_baselines3.common.monitor import Monitor
+        from stable_baselines3.common.vec_env import DummyVecEnv
+
+        return DummyVecEnv([lambda: Monitor(T.SeamEnv(wc, starts, cfg.env, scene=scene)) for _ in range(n_envs)])
+
+    T.make_venv, T.make_eval_env = venv, lambda wc, scene, starts, cfg: T.SeamEnv(wc, starts, cfg.env, scene=scene)
+    try:
+        yield
+    finally:
+        T.make_venv, T.make_eval_env = saved
 
 
 def sweep(cfg, cells, names=None) -> dict:
@@ -295,8 +325,12 @@ def sweep(cfg, cells, names=None) -> dict:
         if names and label not in names:
             continue
         scfg = TrainConfig.model_validate({**cfg.model_dump(), "ppo": {**cfg.ppo.model_dump(), **ppo}})
+        if label == LEGACY:
+            scfg = TrainConfig.model_validate({**scfg.model_dump(), "env": {**scfg.env.model_dump(),
+                                                                             "clearance_backend": "fcl"}})
         for name, wc in wcs.items():
-            r = run_ppo(wc, make_scene(wc), scfg)
+            with legacy_training(label == LEGACY):
+                r = run_ppo(wc, make_scene(wc), scfg)
             row = {"setting": label, "cell": name, **{k: r[k] for k in ("timesteps", "wall_s", "train_s", "steps_per_s",
                                                                         "gate_step", "gate_wall_s", "best_step", "ok",
                                                                         "failed_gates", "min_clearance_mm")},
@@ -388,7 +422,7 @@ def main() -> None:
             print(throughput_table(json.loads(out.read_text())))
             return
         cells = args.cells or (["door_inner"] if args.quick else list(CELLS))
-        r = throughput(TrainConfig(), cells, 4096 if args.quick else 16384, 1000 if args.quick else 6000)
+        r = throughput(TrainConfig(), cells, 4096 if args.quick else 32768, 1000 if args.quick else 6000)
         r["machine"] = platform.processor() or platform.machine()
         r["quick"] = args.quick
         out.parent.mkdir(parents=True, exist_ok=True)

@@ -47,23 +47,11 @@ def seam_configs(wc, scene) -> np.ndarray:
 
 
 def feature_groups(wc) -> dict:
-    """The learning environment's groups (seamgen.rl.env GROUPS + REST_LINKS) as part names:
-    features capped at 50 mm, the rest links at the penalty margin (clearance + 5 mm)."""
-    from seamgen.collision.shapes import tool_meshes
-    from seamgen.rl.env import GROUPS, REST_LINKS
+    """The learning environment's groups (seamgen.rl.env.clearance_groups): features capped
+    at 50 mm, the rest links at the penalty margin (clearance + 5 mm)."""
+    from seamgen.rl.env import clearance_groups
 
-    names = wc.robot.link_names
-    tools = tool_meshes(wc.cell.tool, wc.chain.tcp)
-    margin = (wc.cell.process.clearance_mm + 5.0) * 1e-3
-
-    def resolve(parts):
-        return tuple(p if isinstance(p, str) else names[p] for p in parts
-                     if (p in tools if isinstance(p, str) else p < len(names)))
-
-    groups = {g: (resolve(parts), 0.05) for g, (parts, _) in GROUPS.items()}
-    for i in REST_LINKS:
-        groups[f"rest{i}"] = (resolve((i,)), margin)
-    return groups
+    return clearance_groups(wc, 0.05, (wc.cell.process.clearance_mm + 5.0) * 1e-3)
 
 
 def curved_panel(faces: int = 50_000, size=(1.2, 1.0)) -> trimesh.Trimesh:

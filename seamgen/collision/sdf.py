@@ -331,28 +331,53 @@ def _cluster(X: np.ndarray, cell: float, factors=(3, 3)):
 _PART_CACHE: dict[tuple, tuple] = {}
 
 
+def _hull_key(hull, **params) -> str:
+    h = hashlib.sha256(np.ascontiguousarray(hull.vertices, dtype=np.float64).tobytes())
+    h.update(np.ascontiguousarray(hull.faces, dtype=np.int64).tobytes())
+    h.update(json.dumps({"version": FIELD_VERSION, **params}, sort_keys=True).encode())
+    return h.hexdigest()
+
+
 def _part_spacing(hull, spacing: float, max_points: int) -> float:
     """`spacing`, or the coarser one at which the hull gets about `max_points` samples (the
-    count of `surface_samples` goes with 1/spacing², measured on a 1 cm sampling)."""
+    count of `surface_samples` goes with 1/spacing², measured on a 1 cm sampling); cached
+    like `_part_samples`."""
     from seamgen.collision.shapes import surface_samples
 
+    path = cache_dir() / "parts" / f"spacing-{_hull_key(hull, spacing=spacing, max_points=max_points)}.npz"
+    if path.is_file():
+        with np.load(path) as z:
+            return float(z["spacing"])
     n = len(surface_samples(hull, 0.01))
-    return float(max(spacing, 0.01 * np.sqrt(n / max_points)))
+    sp = float(max(spacing, 0.01 * np.sqrt(n / max_points)))
+    _write_atomic(path, {"spacing": np.array(sp)})
+    return sp
 
 
 def _part_samples(hull, spacing: float, cluster: float, factors: tuple):
-    """`_cluster` of the hull's surface samples (`surface_samples`), cached in memory by the
-    hull's bytes (robots and tools repeat between scenes)."""
+    """`_cluster` of the hull's surface samples (`surface_samples`), cached in memory and on
+    disk (next to the fields, `parts/`) by the hull's bytes and the parameters: robots and
+    tools repeat between scenes and runs, and sampling a big hull takes seconds."""
     from seamgen.collision.shapes import surface_samples
 
-    h = hashlib.sha256(np.ascontiguousarray(hull.vertices, dtype=np.float64).tobytes())
-    h.update(np.ascontiguousarray(hull.faces, dtype=np.int64).tobytes())
-    key = (h.hexdigest(), round(spacing, 9), round(cluster, 9), factors)
-    if key not in _PART_CACHE:
-        if len(_PART_CACHE) > 64:
-            _PART_CACHE.clear()
-        _PART_CACHE[key] = _cluster(surface_samples(hull, spacing), cluster, factors)
-    return _PART_CACHE[key]
+    key = _hull_key(hull, spacing=round(spacing, 9), cluster=round(cluster, 9), factors=list(factors))
+    if key in _PART_CACHE:
+        return _PART_CACHE[key]
+    path = cache_dir() / "parts" / f"samples-{key}.npz"
+    if path.is_file():
+        with np.load(path) as z:
+            X = z["X"]
+            lv = [tuple(z[f"l{i}_{k}"] for k in ("rep", "rad", "c0", "cc")) for i in range(int(z["levels"]))]
+    else:
+        X, lv = _cluster(surface_samples(hull, spacing), cluster, factors)
+        arrays = {"X": X, "levels": np.array(len(lv))}
+        for i, level in enumerate(lv):
+            arrays.update({f"l{i}_{k}": a for k, a in zip(("rep", "rad", "c0", "cc"), level)})
+        _write_atomic(path, arrays)
+    if len(_PART_CACHE) > 64:
+        _PART_CACHE.clear()
+    _PART_CACHE[key] = (X, lv)
+    return X, lv
 
 
 class BatchClearance:
