@@ -27,43 +27,18 @@ FAR_TOL = 1.5e-3
 BODY_POINT_TOL = 2.5e-3  # m: a reported body point lies this close to the body (field zone)
 
 
-def seam_configs(wc, scene) -> np.ndarray:
-    """Joint configurations following every seam leg: IK of each reference frame (rotated
-    by the start's spin about the nozzle axis), warm-started from the previous one."""
-    from seamgen.rl.env import start_configs
+def _bench():
+    """benchmarks/sdf.py, whose configurations, groups and synthetic panel the test shares."""
+    import importlib.util
 
-    out = []
-    for leg, st in zip(wc.legs, start_configs(wc, scene)):
-        Rz = np.eye(4)
-        c, s = np.cos(st.spin), np.sin(st.spin)
-        Rz[:2, :2] = [[c, -s], [s, c]]
-        q = st.q
-        for F in leg.frames:
-            r = wc.chain.ik(F @ Rz, q)
-            if np.all(np.isfinite(r.q)):
-                q = r.q
-            out.append(q)
-    return np.array(out)
+    spec = importlib.util.spec_from_file_location("seamgen_bench_sdf", ROOT / "benchmarks" / "sdf.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
 
 
-def feature_groups(wc) -> dict:
-    """The learning environment's groups (seamgen.rl.env.clearance_groups): features capped
-    at 50 mm, the rest links at the penalty margin (clearance + 5 mm)."""
-    from seamgen.rl.env import clearance_groups
-
-    return clearance_groups(wc, 0.05, (wc.cell.process.clearance_mm + 5.0) * 1e-3)
-
-
-def curved_panel(faces: int = 50_000, size=(1.2, 1.0)) -> trimesh.Trimesh:
-    """A doubly curved door-scale sheet of about `faces` triangles (metres)."""
-    nx = int(np.sqrt(faces / 2 * size[0] / size[1]))
-    ny = int(faces / 2 / nx)
-    X, Y = np.meshgrid(np.linspace(0, size[0], nx + 1), np.linspace(0, size[1], ny + 1), indexing="ij")
-    Z = 0.06 * np.cos(2.5 * X) * np.cos(2.0 * Y) + 0.15 * (X / size[0]) ** 2
-    V = np.c_[X.ravel() + 1.0, Y.ravel() - 0.5, Z.ravel() + 0.5]
-    i = np.arange(V.shape[0]).reshape(nx + 1, ny + 1)
-    a, b, c, d = i[:-1, :-1].ravel(), i[1:, :-1].ravel(), i[1:, 1:].ravel(), i[:-1, 1:].ravel()
-    return trimesh.Trimesh(V, np.r_[np.c_[a, b, c], np.c_[a, c, d]], process=False)
+BENCH = _bench()
+seam_configs, feature_groups, curved_panel = BENCH.seam_configs, BENCH.feature_groups, BENCH.curved_panel
 
 
 @pytest.fixture(scope="module")
