@@ -400,34 +400,24 @@ def main() -> None:
     ap.add_argument("--sweep", nargs="*", default=None, metavar="SETTING",
                     help="PPO settings on the learning curve (all of SWEEP, or the named ones) -> results/sweep.json")
     args = ap.parse_args()
-    if args.sweep is not None:
+    if args.sweep is not None or args.throughput:
         from seamgen.rl.config import TrainConfig
 
-        out = ROOT / "benchmarks" / "results" / "sweep.json"
+        name, show = ("sweep", sweep_table) if args.sweep is not None else ("throughput", throughput_table)
+        out = ROOT / "benchmarks" / "results" / f"{name}.json"
         if args.table:
-            print(sweep_table(json.loads(out.read_text())))
+            print(show(json.loads(out.read_text())))
             return
-        r = sweep(TrainConfig(), args.cells or list(CELLS), args.sweep)
+        if args.sweep is not None:
+            r = sweep(TrainConfig(), args.cells or list(CELLS), args.sweep)
+        else:
+            cells = args.cells or (["door_inner"] if args.quick else list(CELLS))
+            r = throughput(TrainConfig(), cells, 4096 if args.quick else 32768, 1000 if args.quick else 6000)
+            r["quick"] = args.quick
         r["machine"] = platform.processor() or platform.machine()
         out.parent.mkdir(parents=True, exist_ok=True)
         out.write_text(json.dumps(r, indent=2) + "\n")
-        print(sweep_table(r))
-        print(f"wrote {out}")
-        return
-    if args.throughput:
-        from seamgen.rl.config import TrainConfig
-
-        out = ROOT / "benchmarks" / "results" / "throughput.json"
-        if args.table:
-            print(throughput_table(json.loads(out.read_text())))
-            return
-        cells = args.cells or (["door_inner"] if args.quick else list(CELLS))
-        r = throughput(TrainConfig(), cells, 4096 if args.quick else 32768, 1000 if args.quick else 6000)
-        r["machine"] = platform.processor() or platform.machine()
-        r["quick"] = args.quick
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json.dumps(r, indent=2) + "\n")
-        print(throughput_table(r))
+        print(show(r))
         print(f"wrote {out}")
         return
     if args.table:

@@ -157,8 +157,9 @@ def test_tracks_match_seam_track_lookups(wheel):
             pr, Rr = ref.pose(float(sj))
             np.testing.assert_allclose(p[j], pr, atol=1e-12)
             np.testing.assert_allclose(R[j], Rr, atol=1e-12)
-            assert abs(tracks.speed(legs[j:j + 1], s[j:j + 1])[0] - ref.speed(float(sj))) <= 1e-12
-            np.testing.assert_allclose(tracks.tangent(legs[j:j + 1], s[j:j + 1])[0], ref.tangent(float(sj)), atol=1e-12)
+            v, t = tracks.speed_tangent(legs[j:j + 1], s[j:j + 1])
+            assert abs(v[0] - ref.speed(float(sj))) <= 1e-12
+            np.testing.assert_allclose(t[0], ref.tangent(float(sj)), atol=1e-12)
 
 
 def test_ppo_learns_on_the_batched_env(wheel):

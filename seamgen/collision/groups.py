@@ -116,6 +116,4 @@ class OneOfBatch:
         return GroupClearance(c.distance[0], c.robot_point[0], c.body_point[0])
 
     def close(self) -> None:
-        close = getattr(self.batch, "close", None)
-        if close is not None:
-            close()
+        self.batch.close()

@@ -331,20 +331,13 @@ def _cluster(X: np.ndarray, cell: float, factors=(3, 3)):
 _PART_CACHE: dict[tuple, tuple] = {}
 
 
-def _hull_key(hull, **params) -> str:
-    h = hashlib.sha256(np.ascontiguousarray(hull.vertices, dtype=np.float64).tobytes())
-    h.update(np.ascontiguousarray(hull.faces, dtype=np.int64).tobytes())
-    h.update(json.dumps({"version": FIELD_VERSION, **params}, sort_keys=True).encode())
-    return h.hexdigest()
-
-
 def _part_spacing(hull, spacing: float, max_points: int) -> float:
     """`spacing`, or the coarser one at which the hull gets about `max_points` samples (the
     count of `surface_samples` goes with 1/spacing², measured on a 1 cm sampling); cached
     like `_part_samples`."""
     from seamgen.collision.shapes import surface_samples
 
-    path = cache_dir() / "parts" / f"spacing-{_hull_key(hull, spacing=spacing, max_points=max_points)}.npz"
+    path = cache_dir() / "parts" / f"spacing-{field_key(hull.vertices, hull.faces, spacing=spacing, max_points=max_points)}.npz"
     if path.is_file():
         with np.load(path) as z:
             return float(z["spacing"])
@@ -360,7 +353,8 @@ def _part_samples(hull, spacing: float, cluster: float, factors: tuple):
     tools repeat between scenes and runs, and sampling a big hull takes seconds."""
     from seamgen.collision.shapes import surface_samples
 
-    key = _hull_key(hull, spacing=round(spacing, 9), cluster=round(cluster, 9), factors=list(factors))
+    key = field_key(hull.vertices, hull.faces, spacing=round(spacing, 9), cluster=round(cluster, 9),
+                    factors=list(factors))
     if key in _PART_CACHE:
         return _PART_CACHE[key]
     path = cache_dir() / "parts" / f"samples-{key}.npz"

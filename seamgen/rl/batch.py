@@ -24,9 +24,9 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
 from seamgen.geometry.rotations import axis_angle_matrix, rotation_log
 from seamgen.rl.config import EnvConfig
-from seamgen.rl.env import GROUPS, OBS_CLIP, POS_OBS_SCALE, REST_LINKS, ROT_OBS_SCALE, default_dt, is_full_turn, \
+from seamgen.rl.env import GROUPS, OBS_CLIP, POS_OBS_SCALE, REST_LINKS, ROT_OBS_SCALE, arm_clearance, limit_spin, \
     make_batch_clearance, spin_range
-from seamgen.rl.rewards import saturating
+from seamgen.rl.rewards import clearance_penalty, saturating
 from seamgen.units import DEG, MM
 
 TERMS = ("alive", "distance", "axis", "clearance", "action_rate", "terminal")
@@ -144,12 +144,6 @@ class Tracks:
         t[end] = self.t_end[leg[end]]
         return v, t
 
-    def speed(self, leg: np.ndarray, s: np.ndarray) -> np.ndarray:
-        return self.speed_tangent(leg, s)[0]
-
-    def tangent(self, leg: np.ndarray, s: np.ndarray) -> np.ndarray:
-        return self.speed_tangent(leg, s)[1]
-
 
 class BatchSeamEnv(VecEnv):
     """N moving-target envs on one workcell (see module docstring). wc, starts, config as for
@@ -164,9 +158,7 @@ class BatchSeamEnv(VecEnv):
         self.chain = chain = wc.chain
         self.tracks = Tracks(wc.legs)
         self.leg_ids = [leg.id for leg in wc.legs]
-        self.dt = default_dt(wc)
         self.spin_lo, self.spin_hi = spin_range(wc)
-        self.full_turn = is_full_turn(self.spin_lo, self.spin_hi)
         p = wc.cell.process
         self.margin = (p.clearance_mm + config.weights.clearance_buffer_mm) * MM
         self.cap = config.query_cap_mm * MM
@@ -254,8 +246,7 @@ class BatchSeamEnv(VecEnv):
         self._Rd[idx] = self._R[idx] @ offset_rotations(self.spin[idx], self.tilt[idx])
 
     def _limit_spin(self, spin: np.ndarray) -> np.ndarray:
-        lo, hi = self.spin_lo, self.spin_hi
-        return lo + np.mod(spin - lo, 2 * np.pi) if self.full_turn else np.clip(spin, lo, hi)
+        return limit_spin(spin, self.spin_lo, self.spin_hi)
 
     # -- VecEnv API -------------------------------------------------------------------------
     def reset(self):
@@ -327,7 +318,7 @@ class BatchSeamEnv(VecEnv):
         self.prev_action = a
         done = self.steps >= tr.K[self.leg] - 1
         ended = failed | done
-        clear = self._arm_clearance(d)
+        clear = arm_clearance(d, self.penalised, self.n_groups, self.margin, self.cap)
         infos = []
         for e in range(N):
             reason = "collision" if collision[e] else "joint limit" if at_limit[e] else "drift" if drift[e] else ""
@@ -352,18 +343,10 @@ class BatchSeamEnv(VecEnv):
             "alive": np.where(failed, 0.0, float(w.alive)),
             "distance": -w.distance * saturating(distance / MM, w.distance_knee_mm),
             "axis": -w.axis * saturating(axis_err / DEG, w.axis_knee_deg),
-            "clearance": -w.clearance * np.sum(np.square(np.maximum(0.0, (self.margin - pen) / self.margin)), axis=1),
+            "clearance": -w.clearance * np.sum(clearance_penalty(pen, self.margin), axis=1),
             "action_rate": -w.action_rate * np.sum(np.square(a - self.prev_action), axis=1),
             "terminal": np.where(failed, float(w.terminal), 0.0),
         }
-
-    def _arm_clearance(self, d: np.ndarray) -> np.ndarray:
-        G = self.n_groups
-        feat = np.where(self.penalised[:G], d[:, :G], np.inf)
-        rest = d[:, G:]
-        rest = np.where(rest >= self.margin - 1e-12, np.inf, rest)
-        out = np.minimum(feat.min(axis=1), rest.min(axis=1, initial=np.inf))
-        return np.minimum(out, self.cap)
 
     # -- tracker ----------------------------------------------------------------------------
     def _dls(self, J: np.ndarray, twist: np.ndarray) -> np.ndarray:

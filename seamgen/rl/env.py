@@ -150,12 +150,22 @@ def is_full_turn(lo: float, hi: float) -> bool:
     return hi - lo >= 2 * np.pi - 1e-9
 
 
-def limit_spin(spin: float, lo: float, hi: float) -> float:
-    """Keep a nozzle rotation inside [lo, hi]: wrapped on a full turn (so a spin that
-    starts at ±180° can turn either way), clipped otherwise."""
+def limit_spin(spin, lo: float, hi: float):
+    """Keep nozzle rotation(s) inside [lo, hi]: wrapped on a full turn (so a spin that
+    starts at ±180° can turn either way), clipped otherwise. A float or an array."""
     if is_full_turn(lo, hi):
-        return float(lo + np.mod(spin - lo, 2 * np.pi))
-    return float(np.clip(spin, lo, hi))
+        return lo + np.mod(spin - lo, 2 * np.pi)
+    return np.clip(spin, lo, hi)
+
+
+def arm_clearance(d: np.ndarray, penalised: np.ndarray, n_groups: int, margin: float, cap: float):
+    """Arm + gun clearance (m) over the last axis of the per-group distances d (feature
+    groups, then the rest links), capped at the feature cap: the rest links are queried only
+    within the margin, so their "nothing nearer" value is the cap too."""
+    feat = np.where(penalised[:n_groups], d[..., :n_groups], np.inf)
+    rest = d[..., n_groups:]
+    rest = np.where(rest >= margin - 1e-12, np.inf, rest)
+    return np.minimum(np.minimum(feat.min(axis=-1), rest.min(axis=-1, initial=np.inf)), cap)
 
 
 def start_spins(lo: float, hi: float, step: float) -> np.ndarray:
@@ -291,7 +301,7 @@ class SeamEnv(gym.Env):
             q = q + self.np_random.normal(0.0, self.cfg.start_noise_rad, q.shape)
         q = np.clip(q, self.chain.lower, self.chain.upper)
         self.s = 0.0
-        self.spin = limit_spin(st.spin, self.spin_lo, self.spin_hi)
+        self.spin = float(limit_spin(st.spin, self.spin_lo, self.spin_hi))
         self.tilt = np.zeros(2)
         self.prev_action = np.zeros(6)
         self.steps = 0
@@ -325,7 +335,7 @@ class SeamEnv(gym.Env):
                 twist = np.concatenate([Rt @ (a[:3] * sc.twist_lin_m_s), Rt @ (a[3:] * sc.twist_ang_rad_s)])
             else:  # residual: feed-forward + P tracker of the offset reference, plus the correction
                 Ra = R0 @ self._offset_rotation(self.spin, self.tilt)
-                self.spin = limit_spin(self.spin + a[5] * sc.residual_spin_rad_s * dt, self.spin_lo, self.spin_hi)
+                self.spin = float(limit_spin(self.spin + a[5] * sc.residual_spin_rad_s * dt, self.spin_lo, self.spin_hi))
                 tilt = self.tilt + a[3:5] * sc.residual_tilt_rad_s * dt
                 tmax = sc.tilt_max_deg * DEG
                 nt = float(np.linalg.norm(tilt))
@@ -365,7 +375,7 @@ class SeamEnv(gym.Env):
         done = self.steps >= len(tr.s) - 1
         reason = "collision" if collision else "joint limit" if at_limit else "drift" if drift else ""
         info = {"terms": terms, "distance": distance, "axis_error": axis_err,
-                "clearance": self._arm_clearance(d),
+                "clearance": float(arm_clearance(d, self.penalised, self.n_groups, self.margin, self.cap)),
                 "nozzle_clearance": float(d[0]), "s": self.s, "leg": tr.leg.id,
                 "failure": reason, "is_success": bool(done and not failed)}
         return self._obs(), reward, bool(failed or done), False, info
@@ -397,14 +407,6 @@ class SeamEnv(gym.Env):
         feats = np.concatenate([rel_p, rel_R.T.ravel() / ROT_OBS_SCALE, vel, np.ravel(look), offset, joints,
                                 progress, self.prev_action, dist / self.cap, direction.ravel()])
         return np.clip(feats, -OBS_CLIP, OBS_CLIP).astype(np.float32)
-
-    def _arm_clearance(self, d: np.ndarray) -> float:
-        """Arm + gun clearance (m) capped at the feature cap: the rest links are queried
-        only within the margin, so their "nothing nearer" value is the cap too."""
-        feat = np.where(self.penalised[: self.n_groups], d[: self.n_groups], np.inf)
-        rest = d[self.n_groups:]
-        rest = np.where(rest >= self.margin - 1e-12, np.inf, rest)
-        return float(min(np.min(feat), np.min(rest, initial=np.inf), self.cap))
 
     def observation_layout(self) -> list[list]:
         """[name, size] of the observation blocks, in order (for the policy bundle)."""

@@ -91,16 +91,21 @@ def quick_eval(env, policy) -> dict:
     """Env-side figures of a deterministic run on every leg (no FCL self-collision, no
     exact evaluation): what the training callback ranks checkpoints by."""
     ros = [run_episode(env, policy, k) for k in range(len(env.tracks))]
-    d = np.concatenate([r.distance for r in ros])
-    a = np.concatenate([r.axis_error for r in ros])
-    c = np.concatenate([r.clearance for r in ros])
+    return eval_figures([r.ret for r in ros], [r.terms for r in ros], [r.distance for r in ros],
+                        [r.axis_error for r in ros], [r.clearance for r in ros], [r.failure for r in ros])
+
+
+def eval_figures(returns, terms, distance, axis_error, clearance, failures) -> dict:
+    """The evaluation's figures from per-leg returns, summed terms (dicts), per-step
+    distance / axis error / clearance (m, rad) and failures ("" when none)."""
+    d, a, c = (np.concatenate([np.asarray(x) for x in X]) for X in (distance, axis_error, clearance))
     return {
-        "return": float(np.mean([r.ret for r in ros])),
+        "return": float(np.mean(returns)),
         "tracking_mean_mm": float(d.mean() / MM), "tracking_max_mm": float(d.max() / MM),
         "axis_max_deg": float(np.degrees(a.max())), "min_clearance_mm": float(c.min() / MM),
-        "terms": {k: float(np.mean([r.terms.get(k, 0.0) for r in ros])) for k in ros[0].terms},
-        "failures": [r.failure for r in ros if r.failure],
-        "complete": all(not r.failure for r in ros),
+        "terms": {k: float(np.mean([t.get(k, 0.0) for t in terms])) for k in terms[0]},
+        "failures": [f for f in failures if f],
+        "complete": not any(failures),
     }
 
 
@@ -127,15 +132,7 @@ def batch_eval(venv, policy) -> dict:
             if done[e]:
                 live[e] = False
                 fail[e] = info["failure"]
-    d, a, c = (np.concatenate([np.asarray(x) for x in X]) for X in (D, A, C))
-    return {
-        "return": float(np.mean(ret)),
-        "tracking_mean_mm": float(d.mean() / MM), "tracking_max_mm": float(d.max() / MM),
-        "axis_max_deg": float(np.degrees(a.max())), "min_clearance_mm": float(c.min() / MM),
-        "terms": {k: float(np.mean([t.get(k, 0.0) for t in terms])) for k in terms[0]},
-        "failures": [f for f in fail if f],
-        "complete": not any(fail),
-    }
+    return eval_figures(ret, terms, D, A, C, fail)
 
 
 def info_reward(info: dict) -> float:
