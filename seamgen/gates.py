@@ -11,6 +11,11 @@ AND-ed with it, a fact without a predicate is the gate itself.
 | plan (untimed path) | tracking, axis, collisions, clearance, joint_limits, wrist, all_seams_ok |
 | check (timed trajectory) | speed, collisions, clearance, joint_limits, joint_dynamics, wrist, tracking, axis, all_seams_timed |
 | verify (program vs run) | frames, reachable, tracking, axis, coverage, speed, collisions, clearance, joint_limits, joint_velocity |
+
+With speed-proportional dosing (the cell's `process.dosing`, the default) the gate `bead`
+takes the place of `speed` (`for_dosing`): the bead within `bead_tolerance_pct` of the
+nominal and the TCP speed never below `min_speed_pct` of the process speed while sealing.
+`dosing: constant` keeps the constant-speed gate.
 """
 
 from __future__ import annotations
@@ -41,6 +46,12 @@ VERIFY = ("frames", "reachable", "tracking", "axis", "coverage", "speed", "colli
           "joint_velocity")
 
 
+def for_dosing(names: tuple[str, ...], dosing: str) -> tuple[str, ...]:
+    """The gate names of a stage for the cell's dosing: `bead` in the place of `speed` when
+    the dosing follows the speed."""
+    return tuple("bead" if n == "speed" and dosing == "speed_proportional" else n for n in names)
+
+
 @dataclass(frozen=True)
 class Tolerances:
     """The gate tolerances of a cell (mm, deg, %). tracking_max_mm is the position tolerance;
@@ -52,13 +63,16 @@ class Tolerances:
     speed_pct: float
     wrist_min_deg: float
     tracking_mean_mm: float | None = None
+    bead_pct: float = 5.0
+    min_speed_pct: float = 50.0
 
     @classmethod
     def from_cell(cls, cell) -> "Tolerances":
         p = cell.process
         return cls(tracking_max_mm=p.position_tolerance_mm, axis_deg=p.axis_tolerance_deg,
                    clearance_mm=p.clearance_mm, speed_pct=cell.motion.speed_tolerance_pct,
-                   wrist_min_deg=cell.planner.wrist_min_deg)
+                   wrist_min_deg=cell.planner.wrist_min_deg, bead_pct=p.bead_tolerance_pct,
+                   min_speed_pct=p.min_speed_pct)
 
     def against_path(self) -> "Tolerances":
         """The tolerances of a program against the checked path it was made from: tracking
@@ -82,6 +96,8 @@ PREDICATES: dict[str, Callable[[dict, Tolerances], bool]] = {
     "tracking": _tracking,
     "axis": _max_within("axis_error_deg", lambda tol: tol.axis_deg),
     "speed": _max_within("speed_deviation_pct", lambda tol: tol.speed_pct),
+    "bead": lambda m, tol: (m["bead_deviation_pct"] is not None and m["bead_deviation_pct"]["max"] <= tol.bead_pct
+                            and m["min_speed_pct"] is not None and m["min_speed_pct"] >= tol.min_speed_pct),
     "collisions": lambda m, tol: m["collisions"] == 0,
     "clearance": lambda m, tol: m["min_clearance_mm"] >= tol.clearance_mm,
     "joint_limits": lambda m, tol: m["joint_limit_margin_deg"] >= 0,

@@ -119,20 +119,48 @@ def test_run_pushed_into_the_body_fails_naming_the_parts(plate_run, tmp_path, ca
 
 
 def test_process_speed_beyond_the_joints_reports_the_feasible_speed(plate_run, tmp_path, capsys):
-    def fast(d):
-        d["process"]["speed_mm_s"] = 3000.0
+    def fast(d):  # constant dosing: the old constant-speed gate
+        d["process"].update(speed_mm_s=3000.0, dosing="constant", flow_signal={"full_scale_mm_s": 4000.0})
 
     run = copy_run(plate_run, tmp_path, fast)
     code, out, err = run_cli(["check", run], capsys)
     assert code == 1
     m = json.loads((run / "metrics.json").read_text())
-    assert m["check"]["gates"]["speed"] is False
+    assert m["check"]["gates"]["speed"] is False and "bead" not in m["check"]["gates"]
     feas = m["check"]["timing"]["passes"][0]["feasible_speed"]
     assert 100 < feas["speed_mm_s"] < 3000
     assert f"highest feasible constant speed {feas['speed_mm_s']:g} mm/s" in err
     # no constant speed above the reported one is reached anywhere on the seam
     assert m["check"]["min_speed_mm_s"] <= feas["speed_mm_s"] * 1.02
     assert m["speed_deviation_pct"]["max"] > 2
+    # constant flow at a lower speed: a thicker bead, v_ref / v
+    assert m["bead_deviation_pct"]["max"] > 100
+
+
+def test_speed_proportional_dosing_gates_the_bead_and_the_lowest_speed(plate_run, tmp_path, capsys):
+    def fast(d):  # the joints allow ~1/3 of this: the bead would follow, but the speed is too low
+        d["process"].update(speed_mm_s=3000.0, flow_signal={"full_scale_mm_s": 4000.0})
+
+    run = copy_run(plate_run, tmp_path, fast)
+    code, out, err = run_cli(["check", run], capsys)
+    assert code == 1
+    m = json.loads((run / "metrics.json").read_text())
+    assert m["check"]["gates"]["bead"] is False and "speed" not in m["check"]["gates"]
+    assert m["min_speed_pct"] < 50
+    assert "below min_speed_pct 50 %" in err and "highest feasible constant speed" in err
+    kinds = {f["kind"] for f in m["check"]["failures"]}
+    assert "slow" in kinds and "speed" not in kinds
+
+    def slow_ok(d):  # the same run, the bead may see any speed: the dosing follows it
+        d["process"].update(speed_mm_s=3000.0, flow_signal={"full_scale_mm_s": 4000.0}, min_speed_pct=0.0,
+                            bead_tolerance_pct=10.0)
+
+    run = copy_run(plate_run, tmp_path / "b", slow_ok)
+    code, out, err = run_cli(["check", run], capsys)
+    m = json.loads((run / "metrics.json").read_text())
+    assert m["check"]["gates"]["bead"] is True, err
+    assert m["speed_deviation_pct"]["max"] > 20  # the speed is far off, the bead is not
+    assert m["bead_deviation_pct"]["max"] < 10
 
 
 def test_changed_input_and_missing_run_are_clear_errors(plate_run, tmp_path, capsys):

@@ -16,7 +16,7 @@ LIBRARY_ROOMS = {"pybullet": "seamgen.sim", "fcl": "seamgen.collision"}
 BASE = {"errors", "units", "files"}  # every room may use these
 # who may import whom (docs/architecture.md): a directed acyclic graph, lower rooms first
 ROOMS = {
-    "errors": set(), "units": set(), "files": set(), "gates": set(), "geometry": set(),
+    "errors": set(), "units": set(), "files": set(), "gates": set(), "geometry": set(), "bead": set(),
     "cell": {"geometry"},
     "robots": {"cell", "geometry"},
     "collision": {"cell", "robots"},
@@ -27,10 +27,10 @@ ROOMS = {
     "runfolder": {"motion", "workcell"},
     "plan": {"collision", "gates", "geometry"},
     "rl": {"collision", "geometry", "plan", "sim"},
-    "check": {"collision", "gates", "geometry", "motion"},
-    "program": {"geometry", "motion"},
-    "verify": {"check", "collision", "gates", "geometry", "motion", "program", "robots"},
-    "report": {"check", "collision", "motion", "runfolder"},
+    "check": {"bead", "collision", "gates", "geometry", "motion"},
+    "program": {"bead", "geometry", "motion"},
+    "verify": {"bead", "check", "collision", "gates", "geometry", "motion", "program", "robots"},
+    "report": {"bead", "check", "collision", "motion", "runfolder"},
     "regress": {"check", "program", "rl", "runfolder", "verify", "workcell"},
     "cli": {"cell", "check", "place", "plan", "program", "regress", "report", "rl", "robots", "runfolder", "verify",
             "workcell"},

@@ -97,6 +97,25 @@ class Tool(Frozen):
         return Pose(xyz_mm=self.tcp_mm, rpy_deg=self.tcp_rpy_deg).matrix()
 
 
+class FlowSignal(Frozen):
+    """The analog output that tells the dosing unit the flow: its name and number on the
+    controller, the TCP speed at full scale (signal 1.0 = 10 V) and the clamp of the value."""
+
+    name: str = Field("SEAL_FLOW", pattern=r"^[A-Za-z][A-Za-z0-9_]{0,23}$")
+    output: int = Field(1, ge=1, le=32)  # KUKA $ANOUT[n]; ABB aoSeal<n>; URScript standard analog out n - 1
+    full_scale_mm_s: float = Field(250.0, gt=0)
+    minimum: float = Field(0.0, ge=0, le=1)
+    maximum: float = Field(1.0, gt=0, le=1)
+
+    @field_validator("maximum")
+    @classmethod
+    def _above_min(cls, v, info: ValidationInfo):
+        lo = info.data.get("minimum")
+        if lo is not None and not lo < v:
+            raise ValueError(f"maximum must be above minimum ({lo:g})")
+        return v
+
+
 class Process(Frozen):
     speed_mm_s: float = Field(100.0, gt=0)
     standoff_mm: float = Field(5.0, ge=0)
@@ -108,6 +127,21 @@ class Process(Frozen):
     corner_deg: float = Field(45.0, gt=0, lt=180)  # a turn sharper than this splits a seam into legs
     max_offset_mm: float = Field(5.0, gt=0)  # seam points farther than this from the surface are errors
     normal_smoothing_mm: float = Field(8.0, ge=0)  # radius of the surface-normal averaging
+    # the bead (seamgen.bead): the dosing unit follows the TCP speed, or delivers a constant flow
+    dosing: Literal["speed_proportional", "constant"] = "speed_proportional"
+    dosing_lag_ms: float = Field(30.0, ge=0, le=500)  # the dosing unit's response (first-order time constant)
+    min_speed_pct: float = Field(50.0, ge=0, le=100)  # the lowest TCP speed the bead may see, % of the process speed
+    bead_tolerance_pct: float = Field(5.0, gt=0)  # gate: max |bead - nominal bead| while the gun is on
+    flow_signal: FlowSignal = Field(default_factory=FlowSignal, validate_default=True)
+
+    @field_validator("flow_signal")
+    @classmethod
+    def _in_range(cls, v, info: ValidationInfo):
+        speed = info.data.get("speed_mm_s")
+        if speed is not None and speed > v.full_scale_mm_s * v.maximum:
+            raise ValueError(f"the process speed {speed:g} mm/s needs a signal of {speed / v.full_scale_mm_s:.3g}, "
+                             f"beyond its maximum {v.maximum:g} (full_scale_mm_s {v.full_scale_mm_s:g})")
+        return v
 
 
 class Planner(Frozen):

@@ -9,6 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from seamgen.bead import Dosing, simulate, signal_spans
 from seamgen.gates import LIMIT_RTOL
 from seamgen.geometry.rotations import angle_between
 from seamgen.motion.timing import Limits
@@ -19,7 +20,7 @@ from seamgen.units import DEG, MM
 
 @dataclass(frozen=True)
 class Failure:
-    kind: str  # collision | clearance | nozzle | self_collision | joint_limit | velocity | acceleration | jerk | wrist | speed | tracking | axis
+    kind: str  # collision | clearance | nozzle | self_collision | joint_limit | velocity | acceleration | jerk | wrist | speed | bead | slow | tracking | axis
     t0: float  # s, first evaluated time of the span
     t1: float
     t: float  # s, the worst time
@@ -55,6 +56,28 @@ def spans(mask: np.ndarray, key=None):
 def speed_profile(traj: Trajectory, chain) -> np.ndarray:
     J = chain.jacobian(traj.q)
     return np.linalg.norm(np.einsum("kij,kj->ki", J[:, :3], traj.qd), axis=1)
+
+
+def flow_spans(traj: Trajectory) -> list[tuple[float, float]]:
+    """When the dosing signal is on in a checked program: over each Cartesian pass, from the
+    start of its approach to the end of its retreat (the program writes it around the pass),
+    so the flow has settled before the gun opens."""
+    start = {}
+    out = []
+    for role, seam, (a, b) in zip(traj.leg_roles, traj.leg_seams, traj.leg_t):
+        if role == "approach":
+            start[seam] = float(a)
+        elif role == "retreat" and seam in start:
+            out.append((start.pop(seam), float(b)))
+    return out
+
+
+def bead_profile(wc, traj: Trajectory, v: np.ndarray | None = None):
+    """The bead of a checked trajectory with the cell's dosing (seamgen.bead.simulate): the
+    ratio to the nominal bead at gun-on samples, NaN elsewhere."""
+    v = speed_profile(traj, wc.chain) if v is None else v
+    on = signal_spans(traj.t, flow_spans(traj))
+    return simulate(Dosing.from_process(wc.cell.process), traj.t, v, on, np.where(traj.gun, traj.v_ref, np.nan))
 
 
 def reference_errors(wc, traj: Trajectory) -> tuple[np.ndarray, np.ndarray]:
@@ -128,18 +151,37 @@ def check_samples(wc, traj: Trajectory, limits: Limits, timing: dict) -> tuple[d
     feas = {p["name"]: p["feasible_speed"] for p in timing["passes"]}
     seam_of = lambda k: traj.leg_seams[traj.leg[k]]  # noqa: E731
 
-    def speed_text(k, val):
+    def feasible_hint(k):
         f = feas.get(seam_of(k), {})
+        if not f:
+            return ""
+        return (f"; highest feasible constant speed {f['speed_mm_s']:g} mm/s "
+                f"({(f['joint'] + ' ') if f['joint'] else 'path-shape '}{f['limit']} limit at s = {f['at_seam_mm']:g} mm"
+                f" with limit_scale {mot.limit_scale:g})")
+
+    def speed_text(k, val):
         i, j = next((a, b) for a, b in spans(g & (dev > mot.speed_tolerance_pct)) if a <= k <= b)
-        hint = ""
-        if f:
-            hint = (f"; highest feasible constant speed {f['speed_mm_s']:g} mm/s "
-                    f"({(f['joint'] + ' ') if f['joint'] else 'path-shape '}{f['limit']} limit at s = {f['at_seam_mm']:g} mm"
-                    f" with limit_scale {mot.limit_scale:g})")
         return (f"seam {seam_of(k)!r}: TCP speed {v[k] / MM:.1f} mm/s at s = {traj.seam_s[i] / MM:.0f}-"
-                f"{traj.seam_s[j] / MM:.0f} mm, process speed {traj.v_ref[k] / MM:.0f} mm/s ({val:.1f} % off){hint}")
-    report("speed", g & (dev > mot.speed_tolerance_pct), dev, lambda k: dev[k], lambda k: mot.speed_tolerance_pct, "%",
-           lambda k: (seam_of(k),), speed_text)
+                f"{traj.seam_s[j] / MM:.0f} mm, process speed {traj.v_ref[k] / MM:.0f} mm/s ({val:.1f} % off)"
+                f"{feasible_hint(k)}")
+    proportional = proc.dosing == "speed_proportional"
+    if not proportional:  # constant dosing: the bead is right only at the process speed
+        report("speed", g & (dev > mot.speed_tolerance_pct), dev, lambda k: dev[k], lambda k: mot.speed_tolerance_pct,
+               "%", lambda k: (seam_of(k),), speed_text)
+    # the bead (with either dosing), and the lowest speed it may see
+    bead = bead_profile(wc, traj, v)
+    bdev = np.where(g, np.nan_to_num(bead.deviation_pct, nan=100.0), 0.0)
+    slow = np.where(g, v / np.where(g, traj.v_ref, 1.0) * 100, 100.0)
+    if proportional:
+        report("bead", g & (bdev > proc.bead_tolerance_pct), bdev, lambda k: bdev[k], lambda k: proc.bead_tolerance_pct,
+               "%", lambda k: (seam_of(k),), lambda k, val: (
+                   f"seam {seam_of(k)!r} at s = {traj.seam_s[k] / MM:.0f} mm: bead {bead.ratio[k] * 100:.1f} % of nominal "
+                   f"({val:.1f} % off, tolerance {proc.bead_tolerance_pct:g} %) at TCP speed {v[k] / MM:.1f} mm/s "
+                   f"with a dosing lag of {proc.dosing_lag_ms:g} ms"))
+        report("slow", g & (slow < proc.min_speed_pct), -slow, lambda k: slow[k], lambda k: proc.min_speed_pct, "%",
+               lambda k: (seam_of(k),), lambda k, val: (
+                   f"seam {seam_of(k)!r} at s = {traj.seam_s[k] / MM:.0f} mm: TCP speed {v[k] / MM:.1f} mm/s is "
+                   f"{val:.0f} % of the process speed, below min_speed_pct {proc.min_speed_pct:g} %{feasible_hint(k)}"))
     # tracking and axis against the reference at the same arc length
     track, axis = reference_errors(wc, traj)
     for kind, x, tol, unit, scale in (("tracking", track, proc.position_tolerance_mm, "mm", MM),
@@ -158,5 +200,8 @@ def check_samples(wc, traj: Trajectory, limits: Limits, timing: dict) -> tuple[d
         "axis_error_deg": stats(axis[g], DEG),
         "limit_utilisation": util,
         "min_speed_mm_s": round(float(v[g].min()) / MM, 3) if g.any() else None,
+        "min_speed_pct": round(float(slow[g].min()), 3) if g.any() else None,
+        "bead_deviation_pct": ({"mean": round(float(bdev[g].mean()), 4), "max": round(float(bdev[g].max()), 4)}
+                               if g.any() else None),
     }
     return values, fails

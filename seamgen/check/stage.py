@@ -19,7 +19,7 @@ What is checked, on the samples of the timed trajectory (interpolation cycle) an
   its gate (clearance_mm for the arm and gun; contact, to within check_resolution_mm, for
   the nozzle and the link pairs) or evaluated on both sides of a violation.
 
-The gates are seamgen.gates.CHECK. Every failure names the time span, the leg, the parts
+The gates are seamgen.gates.CHECK (`bead` for `speed` with speed-proportional dosing). Every failure names the time span, the leg, the parts
 (link pair, or link and body) and the distance or value; `check_run` writes them to
 RUN/metrics.json ("check": "failures")."""
 
@@ -33,7 +33,7 @@ import numpy as np
 
 from seamgen.check.collisions import check_collisions
 from seamgen.check.samples import Failure, check_samples
-from seamgen.gates import CHECK, Tolerances, gates
+from seamgen.gates import CHECK, Tolerances, for_dosing, gates
 from seamgen.motion.assembly import build_program
 from seamgen.motion.timing import Limits, time_program
 from seamgen.motion.trajectory import Trajectory
@@ -62,7 +62,8 @@ def check_trajectory(wc, traj: Trajectory, limits: Limits, timing: dict, scene) 
     m = {**v_samples, **v_coll, "cycle_time_s": round(traj.duration, 3)}
     timed = {s for s in traj.leg_seams if s}
     missing = [leg.id for leg in wc.legs if leg.id not in timed]
-    passed = gates(m, Tolerances.from_cell(wc.cell), CHECK, all_seams_timed=not missing)
+    passed = gates(m, Tolerances.from_cell(wc.cell), for_dosing(CHECK, wc.cell.process.dosing),
+                   all_seams_timed=not missing)
     failures = sorted(f_samples + f_coll, key=lambda f: (f.t0, f.kind))
     m["check_s"] = round(time.perf_counter() - t0, 4)
     m["missing_seams"] = missing
@@ -109,7 +110,8 @@ def update_metrics(metrics: dict, result: CheckResult, timing: dict, limits: Lim
         m["path"] = {k: m[k] for k in ("tracking_error_mm", "axis_error_deg", "min_clearance_mm",
                                        "min_nozzle_clearance_mm", "collisions", "joint_limit_margin_deg",
                                        "min_wrist_angle_deg") if k in m}
-    for k in ("tracking_error_mm", "axis_error_deg", "speed_deviation_pct", "min_clearance_mm",
+    for k in ("tracking_error_mm", "axis_error_deg", "speed_deviation_pct", "bead_deviation_pct", "min_speed_pct",
+              "min_clearance_mm",
               "min_nozzle_clearance_mm", "collisions", "joint_limit_margin_deg", "min_wrist_angle_deg", "cycle_time_s"):
         m[k] = r[k]
     bad_seams = {}
@@ -141,7 +143,7 @@ def update_metrics(metrics: dict, result: CheckResult, timing: dict, limits: Lim
                              "min_clearance_t_s", "min_self_distance_mm", "collision_check", "missing_seams")},
         "timing": timing,
     }
-    gates = dict(m.get("gates") or {})
+    gates = {k: v for k, v in (m.get("gates") or {}).items() if k not in ("speed", "bead")}  # the dosing may have changed
     gates.update(result.gates)
     m["gates"] = gates
     return m

@@ -67,6 +67,30 @@ class GunSwitch:
     delay_s: float = 0.0
 
 
+@dataclass(frozen=True)
+class FlowSwitch:
+    """The dosing signal written on (on=True) or off when step `step` (index into
+    ProgramImage.steps) starts, as the program states it (seamgen.bead.Dosing's terms):
+    mode 'speed_proportional' (signal = factor x TCP speed in m/s + offset) or 'constant'
+    (signal = offset); lead_s: how much earlier than the speed it follows the controller
+    writes it (KRL DELAY = -lead, RAPID ScaleLag); minimum/maximum: the clamp; signal, output:
+    the analog output's name and number. An off switch carries only file, line, step, signal.
+    file/line: the statement that switches it."""
+
+    file: str
+    line: int
+    on: bool
+    step: int
+    signal: str = ""
+    output: int = 0
+    mode: str = "speed_proportional"
+    factor: float = 0.0
+    offset: float = 0.0
+    lead_s: float = 0.0
+    minimum: float = 0.0
+    maximum: float = 1.0
+
+
 @dataclass(frozen=True, eq=False)
 class ProgramImage:
     """A program's motion in SI units.
@@ -77,6 +101,7 @@ class ProgramImage:
     robroot: the robot base in the world (4x4, m), when the program states it (else None:
       verify takes the run's).
     config_kind: 'kuka' | 'abb' | None (how Step.config is to be read).
+    guns / flows: the gun switches and the dosing-signal switches, in program order.
     meta: free-form facts the parser kept (comments, folds, program names)."""
 
     fmt: str
@@ -86,4 +111,5 @@ class ProgramImage:
     config_kind: str | None
     steps: tuple[Step, ...]
     guns: tuple[GunSwitch, ...] = ()
+    flows: tuple[FlowSwitch, ...] = ()
     meta: dict = field(default_factory=dict)
