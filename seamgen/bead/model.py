@@ -111,7 +111,7 @@ def simulate(dosing: Dosing, t: np.ndarray, v: np.ndarray, signal_on: np.ndarray
     while `signal_on` (K,) is True (off: u = 0), v_ref (K,) is the process speed where the
     bead is judged (NaN elsewhere)."""
     t, v = np.asarray(t, float), np.asarray(v, float)
-    ahead = np.interp(t + dosing.lead_s, t, v, right=0.0) if len(t) else v
+    ahead = np.interp(t + dosing.lead_s, t, v) if len(t) else v  # past the end: the last speed
     u = np.where(np.asarray(signal_on, bool), dosing.command(ahead), 0.0)
     q = first_order_lag(t, u, dosing.lag_s)
     v_ref = np.asarray(v_ref, float)

@@ -172,6 +172,12 @@ def check_samples(wc, traj: Trajectory, limits: Limits, timing: dict) -> tuple[d
     bead = bead_profile(wc, traj, v)
     bdev = np.where(g, np.nan_to_num(bead.deviation_pct, nan=100.0), 0.0)
     slow = np.where(g, v / np.where(g, traj.v_ref, 1.0) * 100, 100.0)
+    def slow_text(k, val):
+        i, j = next((a, b) for a, b in spans(g & (slow < proc.min_speed_pct)) if a <= k <= b)
+        return (f"seam {seam_of(k)!r}: TCP speed down to {v[k] / MM:.1f} mm/s at s = {traj.seam_s[i] / MM:.0f}-"
+                f"{traj.seam_s[j] / MM:.0f} mm, {val:.0f} % of the process speed, below min_speed_pct "
+                f"{proc.min_speed_pct:g} %{feasible_hint(k)}")
+
     if proportional:
         report("bead", g & (bdev > proc.bead_tolerance_pct), bdev, lambda k: bdev[k], lambda k: proc.bead_tolerance_pct,
                "%", lambda k: (seam_of(k),), lambda k, val: (
@@ -179,9 +185,7 @@ def check_samples(wc, traj: Trajectory, limits: Limits, timing: dict) -> tuple[d
                    f"({val:.1f} % off, tolerance {proc.bead_tolerance_pct:g} %) at TCP speed {v[k] / MM:.1f} mm/s "
                    f"with a dosing lag of {proc.dosing_lag_ms:g} ms"))
         report("slow", g & (slow < proc.min_speed_pct), -slow, lambda k: slow[k], lambda k: proc.min_speed_pct, "%",
-               lambda k: (seam_of(k),), lambda k, val: (
-                   f"seam {seam_of(k)!r} at s = {traj.seam_s[k] / MM:.0f} mm: TCP speed {v[k] / MM:.1f} mm/s is "
-                   f"{val:.0f} % of the process speed, below min_speed_pct {proc.min_speed_pct:g} %{feasible_hint(k)}"))
+               lambda k: (seam_of(k),), slow_text)
     # tracking and axis against the reference at the same arc length
     track, axis = reference_errors(wc, traj)
     for kind, x, tol, unit, scale in (("tracking", track, proc.position_tolerance_mm, "mm", MM),

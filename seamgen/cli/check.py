@@ -34,6 +34,9 @@ def print_check(m: dict) -> None:
     c = m["check"]
     t = metric_table("check")
     t.add_row("speed_deviation_pct", stat(m.get("speed_deviation_pct"), MEAN_MAX, 3))
+    if m.get("bead_deviation_pct"):
+        t.add_row("bead_deviation_pct", stat(m["bead_deviation_pct"], MEAN_MAX, 3))
+        t.add_row("min_speed_pct", f"{m['min_speed_pct']:g} (of the process speed)")
     for key in ("min_clearance_mm", "min_nozzle_clearance_mm", "collisions", "joint_limit_margin_deg",
                 "min_wrist_angle_deg", "cycle_time_s"):
         t.add_row(key, str(m.get(key)))

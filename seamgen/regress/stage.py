@@ -31,6 +31,7 @@ DEFAULT_TOL = (
     ("tracking_error_mm.mean", 0.02), ("tracking_error_mm.max", 0.05), ("tracking_error_mm.p95", 0.05),
     ("axis_error_deg.max", 0.1), ("axis_error_deg.mean", 0.05),
     ("clearance_mm", 0.5), ("cycle_time_s", 0.3), ("speed_deviation_pct.max", 0.1), ("speed_deviation_pct.mean", 0.05),
+    ("bead_deviation_pct.max", 0.1), ("bead_deviation_pct.mean", 0.05), ("min_speed_pct", 0.5),
     ("joint_limit_margin_deg", 0.5), ("lin_points", 3), ("points_per_m", 3.0), ("max_deviation_mm", 0.05),
 )
 
@@ -89,8 +90,8 @@ def collect(metrics: dict, exports: dict, verifies: dict) -> dict:
     gates = metrics.get("gates") or {}
     put("gates", gates)
     put("all_gates", bool(gates) and all(gates.values()))
-    put("", _pick(metrics, "tracking_error_mm", "axis_error_deg", "speed_deviation_pct", "min_clearance_mm",
-                  "collisions", "joint_limit_margin_deg", "cycle_time_s"))
+    put("", _pick(metrics, "tracking_error_mm", "axis_error_deg", "speed_deviation_pct", "bead_deviation_pct",
+                  "min_speed_pct", "min_clearance_mm", "collisions", "joint_limit_margin_deg", "cycle_time_s"))
     put("path", _pick(metrics.get("path") or {}, "tracking_error_mm", "axis_error_deg", "min_clearance_mm"))
     for fmt, st in exports.items():
         put(f"export.{fmt}", _pick(st, "lin_points", "points_per_m", "max_deviation_mm"))

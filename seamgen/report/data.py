@@ -37,6 +37,7 @@ class Series:
     tracking_mm: np.ndarray  # (K,) NaN off the seam
     axis_deg: np.ndarray  # (K,) NaN off the seam
     speed_mm_s: np.ndarray  # (K,) TCP speed
+    bead_pct: np.ndarray  # (K,) bead in % of the nominal (seamgen.bead), NaN off the seam
     v_ref_mm_s: np.ndarray  # (K,) NaN off the seam
     tcp_mm: np.ndarray  # (K, 3)
     clear_idx: np.ndarray  # (C,) sample indices where the clearance was computed (C <= MAX_CLEARANCE_SAMPLES)
@@ -99,10 +100,11 @@ def subsample(n: int, limit: int, keep: np.ndarray | None = None) -> np.ndarray:
 
 
 def sample_series(wc, traj: Trajectory, scene) -> Series:
-    from seamgen.check import CUTOFF_M, reference_errors, speed_profile
+    from seamgen.check import CUTOFF_M, bead_profile, reference_errors, speed_profile
 
     track, axis = reference_errors(wc, traj)
     speed = speed_profile(traj, wc.chain)
+    bead = bead_profile(wc, traj, speed)
     switches = np.nonzero(np.diff(traj.gun.astype(int)))[0]
     idx = subsample(len(traj.t), MAX_CLEARANCE_SAMPLES, np.concatenate([switches, switches + 1]))
     d, link, nd = scene.clearance_batch(traj.q[idx], cutoff=CUTOFF_M)
@@ -110,6 +112,7 @@ def sample_series(wc, traj: Trajectory, scene) -> Series:
     return Series(
         t=traj.t.copy(), q_deg=traj.q / DEG, qd_deg_s=traj.qd / DEG, gun=traj.gun.copy(), leg=traj.leg.copy(),
         seam_s_mm=traj.seam_s / MM, tracking_mm=track / MM, axis_deg=axis / DEG, speed_mm_s=speed / MM,
+        bead_pct=np.where(traj.gun, bead.ratio * 100, np.nan),
         v_ref_mm_s=traj.v_ref / MM, tcp_mm=traj.tcp[:, :3, 3] / MM, clear_idx=idx,
         clearance_mm=np.asarray(d) / MM, nozzle_clearance_mm=np.asarray(nd) / MM,
         clearance_link=[names[k] if k >= 0 else "" for k in np.asarray(link)])
@@ -298,6 +301,8 @@ def load(run: Path) -> ReportData:
                 "velocity_deg_s": list(vel) if vel else None},
         process={"clearance_mm": p.clearance_mm, "position_tolerance_mm": p.position_tolerance_mm,
                  "axis_tolerance_deg": p.axis_tolerance_deg, "speed_mm_s": p.speed_mm_s, "cutoff_mm": CUTOFF_M / MM,
-                 "speed_tolerance_pct": wc.cell.motion.speed_tolerance_pct},
+                 "speed_tolerance_pct": wc.cell.motion.speed_tolerance_pct, "dosing": p.dosing,
+                 "bead_tolerance_pct": p.bead_tolerance_pct, "min_speed_pct": p.min_speed_pct,
+                 "dosing_lag_ms": p.dosing_lag_ms},
         training=training(run, metrics), programs=runfolder.program_entries(run), siblings=sibling_runs(run, cell, metrics),
         policy_inputs=(meta or {}).get("inputs"), reach_map=reach_points(wc, ((metrics.get("setup") or {}).get("placement") or {}).get("map") or []))

@@ -59,8 +59,9 @@ def _gun_rects(fig: go.Figure, d: ReportData, **where) -> None:
 def along_seam(d: ReportData) -> go.Figure:
     s, p = d.series, d.process
     titles = ("tracking error (mm)", "nozzle-axis error (deg)", "TCP speed (mm/s)",
+              f"bead (% of nominal, {p['dosing'].replace('_', '-')} dosing, lag {p['dosing_lag_ms']:g} ms)",
               f"clearance to the body (mm, capped at {p['cutoff_mm']:g})")
-    fig = make_subplots(rows=4, cols=1, shared_xaxes=True, vertical_spacing=0.06, subplot_titles=titles)
+    fig = make_subplots(rows=5, cols=1, shared_xaxes=True, vertical_spacing=0.05, subplot_titles=titles)
     cidx = s.clear_idx
     for n, (sid, m) in enumerate(_seam_masks(d)):
         c = COLORS[n % len(COLORS)]
@@ -71,22 +72,31 @@ def along_seam(d: ReportData) -> go.Figure:
         fig.add_trace(go.Scatter(x=x, y=s.speed_mm_s[m], name=f"{sid} TCP speed", **kw), row=3, col=1)
         fig.add_trace(go.Scatter(x=x, y=s.v_ref_mm_s[m], name=f"{sid} target v_ref", legendgroup=sid, mode="lines",
                                  line=dict(color="black", dash="dot", width=1)), row=3, col=1)
+        fig.add_trace(go.Scatter(x=x, y=s.bead_pct[m], name=f"{sid} bead", **kw), row=4, col=1)
         cm = m[cidx]
         xc = s.seam_s_mm[cidx][cm]
         fig.add_trace(go.Scatter(x=xc, y=s.clearance_mm[cm], name=f"{sid} arm + gun clearance",
                                  text=np.asarray(s.clearance_link, dtype=object)[cm],
-                                 hovertemplate="s %{x:.0f} mm: %{y:.2f} mm (%{text})<extra></extra>", **kw), row=4, col=1)
+                                 hovertemplate="s %{x:.0f} mm: %{y:.2f} mm (%{text})<extra></extra>", **kw), row=5, col=1)
         fig.add_trace(go.Scatter(x=xc, y=s.nozzle_clearance_mm[cm], name=f"{sid} nozzle clearance", legendgroup=sid,
-                                 mode="lines", line=dict(color=c, width=1, dash="dot")), row=4, col=1)
+                                 mode="lines", line=dict(color=c, width=1, dash="dot")), row=5, col=1)
     fig.add_hline(y=p["position_tolerance_mm"], line=LIMIT_LINE, row=1, col=1,
                   annotation_text=f"tolerance {p['position_tolerance_mm']:g} mm", annotation_position="top left")
     fig.add_hline(y=p["axis_tolerance_deg"], line=LIMIT_LINE, row=2, col=1,
                   annotation_text=f"tolerance {p['axis_tolerance_deg']:g} deg", annotation_position="top left")
-    fig.add_hline(y=p["clearance_mm"], line=LIMIT_LINE, row=4, col=1,
+    if p["dosing"] == "speed_proportional":
+        fig.add_hline(y=p["speed_mm_s"] * p["min_speed_pct"] / 100, line=LIMIT_LINE, row=3, col=1,
+                      annotation_text=f"min speed {p['min_speed_pct']:g} %", annotation_position="bottom left")
+    for sign in (1, -1):
+        fig.add_hline(y=100 + sign * p["bead_tolerance_pct"], line=LIMIT_LINE, row=4, col=1,
+                      annotation_text=f"{'+' if sign > 0 else '-'}{p['bead_tolerance_pct']:g} %",
+                      annotation_position="top left")
+    fig.add_hline(y=p["clearance_mm"], line=LIMIT_LINE, row=5, col=1,
                   annotation_text=f"clearance margin {p['clearance_mm']:g} mm", annotation_position="top left")
-    fig.update_xaxes(title_text="arc length along the seam leg (mm)", row=4, col=1)
+    fig.update_xaxes(title_text="arc length along the seam leg (mm)", row=5, col=1)
     fig.update_yaxes(rangemode="tozero")
-    fig.update_layout(height=900, title="Along the seams (gun-on samples)", **LAYOUT)
+    fig.update_yaxes(rangemode="normal", row=4, col=1)
+    fig.update_layout(height=1100, title="Along the seams (gun-on samples)", **LAYOUT)
     return fig
 
 

@@ -89,7 +89,10 @@ def numbers_section(d: ReportData) -> str:
         ("tracking error", stat(m.get("tracking_error_mm"), "mm") + f" · tolerance {num(p['position_tolerance_mm'])} mm"),
         ("nozzle-axis error", stat(m.get("axis_error_deg"), "deg") + f" · tolerance {num(p['axis_tolerance_deg'])} deg"),
         ("speed deviation", stat(m.get("speed_deviation_pct"), "%", ("mean", "max"))
-         + f" · tolerance {num(p['speed_tolerance_pct'])} % of {num(p['speed_mm_s'])} mm/s"),
+         + (f" · tolerance {num(p['speed_tolerance_pct'])} % of {num(p['speed_mm_s'])} mm/s" if p["dosing"] == "constant"
+            else f" · lowest {num(m.get('min_speed_pct'), 1)} % of {num(p['speed_mm_s'])} mm/s (min {num(p['min_speed_pct'])} %)")),
+        ("bead deviation", stat(m.get("bead_deviation_pct"), "%", ("mean", "max"))
+         + f" · tolerance {num(p['bead_tolerance_pct'])} % · {esc(p['dosing'].replace('_', '-'))} dosing, lag {num(p['dosing_lag_ms'])} ms"),
         ("min clearance (arm + gun)", num(m.get("min_clearance_mm"), 3, "mm")
          + (f" at t {num(c.get('min_clearance_t_s'), 3)} s ({esc(c.get('min_clearance_link'))})" if c.get("min_clearance_t_s") is not None else "")
          + f" · margin {num(p['clearance_mm'])} mm"),
