@@ -10,7 +10,7 @@ import trimesh
 
 from seamgen.cell.load import SeamPolyline, load_seams
 from seamgen.cell.models import Process
-from seamgen.geometry.seam import build_legs, split_corners
+from seamgen.geometry.seam import build_legs, round_corners, split_corners
 
 
 def _poly(pts_m, normals=None):
@@ -92,9 +92,36 @@ def test_sharp_corner_splits_and_rounded_corner_does_not():
     a = np.linspace(0, np.pi / 2, 20)
     rounded = np.stack([0.05 * np.sin(a), 0.05 * (1 - np.cos(a)), 0 * a], 1)
     assert split_corners(rounded, 45) == [(0, 19)]
-    legs = build_legs(_poly(sharp), _plane(), np.eye(4), Process())
+    legs = build_legs(_poly(sharp), _plane(), np.eye(4), Process(corner_strategy="split"))
     assert [leg.id for leg in legs] == ["s.1", "s.2"]
     assert all(leg.length == pytest.approx(0.1) for leg in legs)
+
+
+def test_blended_corner_stays_one_leg_on_an_arc_of_the_corner_radius():
+    sharp = np.array([[0, 0, 0], [0.1, 0, 0], [0.1, 0.1, 0]])
+    r = 0.004
+    p, u = round_corners(sharp, 45, r, 135, 0.0005)
+    centre = np.array([0.1 - r, r, 0.0])
+    arc = np.abs(np.linalg.norm(p - centre, axis=1) - r) < 1e-12
+    assert arc.sum() >= np.pi / 2 * r / 0.0005  # the arc, sampled every <= step
+    assert np.all(np.diff(u) > 0) and u[0] == 0 and u[-1] == pytest.approx(0.2)
+    # the arc's middle cuts the corner by r (1/cos 45 deg - 1)
+    cut = np.linalg.norm(sharp[1] - centre) - r
+    assert cut == pytest.approx(r * (np.sqrt(2) - 1))
+    assert cut <= np.min(np.linalg.norm(p - sharp[1], axis=1)) < cut + 5e-5
+    legs = build_legs(_poly(sharp), _plane(), np.eye(4), Process(spacing_mm=1, corner_radius_mm=4))
+    assert [leg.id for leg in legs] == ["s"]
+    leg = legs[0]
+    assert leg.length == pytest.approx(0.2 - 2 * r + np.pi / 2 * r, abs=2e-4)
+    # the frame turns with the tangent, no step bigger than the arc allows per sample
+    turn = np.degrees(np.arccos(np.clip(np.sum(leg.tangent[1:] * leg.tangent[:-1], axis=1), -1, 1)))
+    assert turn.max() < 30 and np.sum(turn) == pytest.approx(90, abs=1)
+    # a short segment shrinks the radius instead of overrunning it; a hairpin still splits
+    short = np.array([[0, 0, 0], [0.1, 0, 0], [0.1, 0.004, 0]])
+    p, _ = round_corners(short, 45, r, 135, 0.0005)
+    assert np.max(np.linalg.norm(p[1:] - p[:-1], axis=1)) < 0.1 and p[-1].tolist() == short[-1].tolist()
+    hairpin = np.array([[0, 0, 0], [0.1, 0, 0], [0.0, 0.01, 0]])
+    assert len(build_legs(_poly(hairpin), _plane(), np.eye(4), Process())) == 2
 
 
 def test_hem_step_normal_points_out_of_the_material():

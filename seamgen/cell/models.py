@@ -124,7 +124,12 @@ class Process(Frozen):
     position_tolerance_mm: float = Field(0.5, gt=0)
     clearance_mm: float = Field(10.0, ge=0)  # arm + gun body vs car body; the nozzle only must not touch
     spacing_mm: float = Field(5.0, gt=0, le=100)  # arc-length resampling of seams
-    corner_deg: float = Field(45.0, gt=0, lt=180)  # a turn sharper than this splits a seam into legs
+    corner_deg: float = Field(45.0, gt=0, lt=180)  # a turn sharper than this is a corner
+    # a corner stays in one pass with the gun on, rounded by an arc of corner_radius_mm
+    # ("blend"), or splits the seam into legs with the gun off in between ("split")
+    corner_strategy: Literal["blend", "split"] = "blend"
+    corner_radius_mm: float = Field(4.0, gt=0, le=100)
+    corner_max_deg: float = Field(135.0, gt=0, lt=180)  # sharper turns split even when blending
     max_offset_mm: float = Field(5.0, gt=0)  # seam points farther than this from the surface are errors
     normal_smoothing_mm: float = Field(8.0, ge=0)  # radius of the surface-normal averaging
     # the bead (seamgen.bead): the dosing unit follows the TCP speed, or delivers a constant flow
@@ -149,6 +154,9 @@ class Planner(Frozen):
     axis_rotation_step_deg: float = Field(10.0, gt=0)
     wrist_min_deg: float = Field(10.0, ge=0)  # keep the wrist at least this far from singular
     limit_margin_deg: float = Field(2.0, ge=0)  # keep joints this far inside their limits
+    # search: weight of the joint acceleration + jerk use at the process speed against the
+    # joint-motion cost (0: off; docs/cell.md)
+    smoothness_weight: float = Field(1.0, ge=0)
 
     @field_validator("axis_rotation_deg")
     @classmethod

@@ -1,6 +1,8 @@
 """Seam geometry: from CSV polylines on a body to reference nozzle frames.
 
-Per seam: split at sharp corners into legs, resample each leg by arc length, project onto
+Per seam: round its sharp corners (`round_corners`, corner_strategy "blend") or split the
+seam there into legs ("split", and any turn beyond corner_max_deg), resample each leg by
+arc length, project onto
 the body surface, estimate smoothed surface normals (or interpolate the CSV's), and build
 reference TCP frames: z (nozzle axis) = -normal tilted by the process tilt about the frame
 y axis, x = seam tangent, TCP = surface point + standoff · normal."""
@@ -53,6 +55,50 @@ def split_corners(points: np.ndarray, corner_deg: float) -> list[tuple[int, int]
     turn = np.degrees(np.arccos(np.clip(np.sum(d[:-1] * d[1:], axis=1), -1, 1)))
     cuts = [0] + [i + 1 for i in np.nonzero(turn > corner_deg)[0]] + [len(points) - 1]
     return [(a, b) for a, b in zip(cuts[:-1], cuts[1:]) if b > a]
+
+
+def round_corners(points: np.ndarray, corner_deg: float, radius: float, max_deg: float,
+                  step: float) -> tuple[np.ndarray, np.ndarray]:
+    """The polyline with every vertex turning by more than corner_deg (and at most max_deg)
+    replaced by a circular arc of `radius` tangent to both segments (sampled every <= step),
+    the radius shrunk where the tangent length r·tan(turn/2) would use more than half of
+    either segment. Returns (points (N', 3), u (N',)): u is each new point's arc length on the
+    original polyline (the corner's points map linearly onto the stretch the arc replaces),
+    for interpolating what the CSV gives per point (normals, speeds).
+
+    The arc's middle lies r (1/cos(turn/2) - 1) inside the corner (1.66 mm for r = 4 mm at
+    90 deg): the bead, centred on the arc, covers the corner point when its half-width is at
+    least that."""
+    P = np.asarray(points, float)
+    u0 = arclength(P)
+    if len(P) < 3:
+        return P, u0
+    seg = np.diff(P, axis=0)
+    ln = np.linalg.norm(seg, axis=1)
+    d = seg / np.maximum(ln, 1e-15)[:, None]
+    turn = np.arccos(np.clip(np.sum(d[:-1] * d[1:], axis=1), -1, 1))
+    out_p, out_u = [P[0]], [0.0]
+    for i in range(1, len(P) - 1):
+        phi = turn[i - 1]
+        if not (corner_deg * DEG < phi <= max_deg * DEG):
+            out_p.append(P[i])
+            out_u.append(u0[i])
+            continue
+        a_in, a_out = d[i - 1], d[i]
+        t = min(radius * np.tan(phi / 2), 0.5 * ln[i - 1], 0.5 * ln[i])  # tangent length
+        r = t / np.tan(phi / 2)
+        A = P[i] - t * a_in
+        axis = unit(np.cross(a_in, a_out))
+        centre = A + r * unit(np.cross(axis, a_in))
+        n = max(2, int(np.ceil(r * phi / step)))
+        for k in range(n + 1):
+            ang = phi * k / n
+            v = axis_angle_matrix(axis, ang) @ (A - centre)
+            out_p.append(centre + v)
+            out_u.append(u0[i] - t + 2 * t * k / n)
+    out_p.append(P[-1])
+    out_u.append(u0[-1])
+    return np.array(out_p), np.array(out_u)
 
 
 def mesh_normals(mesh: trimesh.Trimesh, pts: np.ndarray, faces: np.ndarray, radius: float) -> np.ndarray:
@@ -116,22 +162,29 @@ def build_legs(seam: SeamPolyline, mesh_world: trimesh.Trimesh, world_T_body: np
             f"seam {seam.id!r}: point is {dist[i] / MM:.1f} mm from the body surface "
             f"(max_offset {process.max_offset_mm:g} mm){hint}", f"{seam.file}:{seam.lines[i]}")
     legs = []
-    ranges = split_corners(pts, process.corner_deg)
+    u_all = arclength(pts)  # arc length on the CSV polyline: what normals and speeds are given over
+    blend = process.corner_strategy == "blend"
+    ranges = split_corners(pts, process.corner_max_deg if blend else process.corner_deg)
     for k, (a, b) in enumerate(ranges):
-        p = pts[a:b + 1]
+        p, u_leg = pts[a:b + 1], u_all[a:b + 1]
+        if blend:
+            p, u_new = round_corners(p, process.corner_deg, process.corner_radius_mm * MM, process.corner_max_deg,
+                                     process.spacing_mm * MM / 4)
+            u_leg = u_all[a] + u_new
         s0 = arclength(p)
         L = s0[-1]
         m = max(2, int(np.ceil(L / (process.spacing_mm * MM) - 1e-9)) + 1)
         s = np.linspace(0.0, L, m)
+        u = np.interp(s, s0, u_leg)  # where each sample lies on the CSV polyline
         raw = _interp(s, s0, p)
         surface, _, faces = trimesh.proximity.closest_point(mesh_world, raw)
         if seam.normals is not None:
-            normal = unit(_interp(s, s0, seam.normals[a:b + 1] @ R.T))
+            normal = unit(_interp(u, u_all, seam.normals @ R.T))
         else:
             normal = mesh_normals(mesh_world, surface, faces, process.normal_smoothing_mm * MM)
             normal = _smooth_along(normal, s, process.normal_smoothing_mm * MM)
         tangent = unit(np.gradient(surface, s, axis=0))
-        speed = np.interp(s, s0, seam.speeds[a:b + 1]) if seam.speeds is not None else np.full(m, process.speed_mm_s * MM)
+        speed = np.interp(u, u_all, seam.speeds) if seam.speeds is not None else np.full(m, process.speed_mm_s * MM)
         frames = reference_frames(surface, normal, tangent, process.standoff_mm * MM, process.tilt_deg * DEG)
         leg_id = seam.id if len(ranges) == 1 else f"{seam.id}.{k + 1}"
         legs.append(SeamLeg(leg_id, seam.id, s, surface, normal, tangent, frames, speed))
