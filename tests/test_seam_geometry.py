@@ -100,11 +100,12 @@ def test_sharp_corner_splits_and_rounded_corner_does_not():
 def test_blended_corner_stays_one_leg_on_an_arc_of_the_corner_radius():
     sharp = np.array([[0, 0, 0], [0.1, 0, 0], [0.1, 0.1, 0]])
     r = 0.004
-    p, u = round_corners(sharp, 45, r, 135, 0.0005)
+    p, u, arcs = round_corners(sharp, 45, r, 135, 0.0005)
     centre = np.array([0.1 - r, r, 0.0])
     arc = np.abs(np.linalg.norm(p - centre, axis=1) - r) < 1e-12
     assert arc.sum() >= np.pi / 2 * r / 0.0005  # the arc, sampled every <= step
     assert np.all(np.diff(u) > 0) and u[0] == 0 and u[-1] == pytest.approx(0.2)
+    assert arcs == [(pytest.approx(0.1 - r), pytest.approx(0.1 - r + np.pi / 2 * r))]
     # the arc's middle cuts the corner by r (1/cos 45 deg - 1)
     cut = np.linalg.norm(sharp[1] - centre) - r
     assert cut == pytest.approx(r * (np.sqrt(2) - 1))
@@ -113,12 +114,18 @@ def test_blended_corner_stays_one_leg_on_an_arc_of_the_corner_radius():
     assert [leg.id for leg in legs] == ["s"]
     leg = legs[0]
     assert leg.length == pytest.approx(0.2 - 2 * r + np.pi / 2 * r, abs=2e-4)
-    # the frame turns with the tangent, no step bigger than the arc allows per sample
+    # the tangent turns on the arc; the frame's x turns over ~CORNER_TURN_M around it
     turn = np.degrees(np.arccos(np.clip(np.sum(leg.tangent[1:] * leg.tangent[:-1], axis=1), -1, 1)))
-    assert turn.max() < 30 and np.sum(turn) == pytest.approx(90, abs=1)
+    assert turn.max() > 10 and np.sum(turn) == pytest.approx(90, abs=1)
+    x = leg.frames[:, :3, 0]
+    xturn = np.degrees(np.arccos(np.clip(np.sum(x[1:] * x[:-1], axis=1), -1, 1)))
+    assert xturn.max() < 2.5 and np.sum(xturn) == pytest.approx(90, abs=1)
+    far = np.abs(leg.s - 0.1) > 0.07
+    assert np.allclose(x[far], leg.tangent[far], atol=1e-9)  # away from the corner: x is the tangent
+    np.testing.assert_allclose(leg.frames[:, :3, 2], [[0, 0, -1]] * len(leg.s), atol=1e-9)  # the nozzle axis unchanged
     # a short segment shrinks the radius instead of overrunning it; a hairpin still splits
     short = np.array([[0, 0, 0], [0.1, 0, 0], [0.1, 0.004, 0]])
-    p, _ = round_corners(short, 45, r, 135, 0.0005)
+    p, _, _ = round_corners(short, 45, r, 135, 0.0005)
     assert np.max(np.linalg.norm(p[1:] - p[:-1], axis=1)) < 0.1 and p[-1].tolist() == short[-1].tolist()
     hairpin = np.array([[0, 0, 0], [0.1, 0, 0], [0.0, 0.01, 0]])
     assert len(build_legs(_poly(hairpin), _plane(), np.eye(4), Process())) == 2

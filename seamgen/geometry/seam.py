@@ -25,11 +25,14 @@ if TYPE_CHECKING:  # a type only: geometry does not depend on the cell loaders
 # Faces whose plane lies this far in front of the seam point still count for its normal
 # (the point sits on the surface to within float noise of the mesh).
 FRONT_TOL_M = 1e-4
+CORNER_SAMPLES = 4  # a leg with a rounded corner is sampled at least this often along the arc
+CORNER_TURN_M = 0.08  # the reference frame turns through a rounded corner over about this stretch
 
 
 @dataclass(frozen=True)
 class SeamLeg:
-    """One leg of a seam in world coordinates, sampled every `spacing` along its length."""
+    """One leg of a seam in world coordinates, sampled every `spacing` along its length (more
+    often on a leg with a rounded corner: CORNER_SAMPLES along its arc)."""
 
     id: str  # "<seam>" or "<seam>.<leg>" when corners split it
     seam_id: str
@@ -58,13 +61,14 @@ def split_corners(points: np.ndarray, corner_deg: float) -> list[tuple[int, int]
 
 
 def round_corners(points: np.ndarray, corner_deg: float, radius: float, max_deg: float,
-                  step: float) -> tuple[np.ndarray, np.ndarray]:
+                  step: float) -> tuple[np.ndarray, np.ndarray, list[tuple[float, float]]]:
     """The polyline with every vertex turning by more than corner_deg (and at most max_deg)
     replaced by a circular arc of `radius` tangent to both segments (sampled every <= step),
     the radius shrunk where the tangent length r·tan(turn/2) would use more than half of
     either segment. Returns (points (N', 3), u (N',)): u is each new point's arc length on the
     original polyline (the corner's points map linearly onto the stretch the arc replaces),
-    for interpolating what the CSV gives per point (normals, speeds).
+    for interpolating what the CSV gives per point (normals, speeds); arcs: (start, end) of
+    each arc in arc length along the new polyline.
 
     The arc's middle lies r (1/cos(turn/2) - 1) inside the corner (1.66 mm for r = 4 mm at
     90 deg): the bead, centred on the arc, covers the corner point when its half-width is at
@@ -72,12 +76,12 @@ def round_corners(points: np.ndarray, corner_deg: float, radius: float, max_deg:
     P = np.asarray(points, float)
     u0 = arclength(P)
     if len(P) < 3:
-        return P, u0
+        return P, u0, []
     seg = np.diff(P, axis=0)
     ln = np.linalg.norm(seg, axis=1)
     d = seg / np.maximum(ln, 1e-15)[:, None]
     turn = np.arccos(np.clip(np.sum(d[:-1] * d[1:], axis=1), -1, 1))
-    out_p, out_u = [P[0]], [0.0]
+    out_p, out_u, arcs = [P[0]], [0.0], []
     for i in range(1, len(P) - 1):
         phi = turn[i - 1]
         if not (corner_deg * DEG < phi <= max_deg * DEG):
@@ -91,6 +95,8 @@ def round_corners(points: np.ndarray, corner_deg: float, radius: float, max_deg:
         axis = unit(np.cross(a_in, a_out))
         centre = A + r * unit(np.cross(axis, a_in))
         n = max(2, int(np.ceil(r * phi / step)))
+        start = float(np.sum(np.linalg.norm(np.diff(np.array(out_p + [A]), axis=0), axis=1)))
+        arcs.append((start, start + r * phi))
         for k in range(n + 1):
             ang = phi * k / n
             v = axis_angle_matrix(axis, ang) @ (A - centre)
@@ -98,7 +104,23 @@ def round_corners(points: np.ndarray, corner_deg: float, radius: float, max_deg:
             out_u.append(u0[i] - t + 2 * t * k / n)
     out_p.append(P[-1])
     out_u.append(u0[-1])
-    return np.array(out_p), np.array(out_u)
+    return np.array(out_p), np.array(out_u), arcs
+
+
+def turn_through_corners(tangent: np.ndarray, s: np.ndarray, arcs) -> np.ndarray:
+    """The frames' x direction: the tangent, but around each rounded corner the tangent
+    smoothed along the seam (Gaussian, sigma CORNER_TURN_M / 4), so the frame turns over
+    about CORNER_TURN_M instead of over the short arc. The nozzle axis does not depend on x
+    (without tilt x only sets where the rotation about the nozzle axis counts from); with a
+    tilt the lean turns through the corner over that stretch."""
+    if not arcs:
+        return tangent
+    sigma = CORNER_TURN_M / 4
+    W = np.exp(-0.5 * ((s[:, None] - s[None, :]) / sigma) ** 2)
+    smooth = unit(W @ tangent / W.sum(1, keepdims=True))
+    d = np.min([np.maximum(0.0, np.maximum(a - s, s - b)) for a, b in arcs], axis=0)  # distance to the nearest arc
+    w = np.clip(1.5 - d / (2 * sigma), 0.0, 1.0)[:, None]  # 1 up to 1 sigma from an arc, 0 from 3 sigma
+    return unit(w * smooth + (1 - w) * tangent)
 
 
 def mesh_normals(mesh: trimesh.Trimesh, pts: np.ndarray, faces: np.ndarray, radius: float) -> np.ndarray:
@@ -166,14 +188,16 @@ def build_legs(seam: SeamPolyline, mesh_world: trimesh.Trimesh, world_T_body: np
     blend = process.corner_strategy == "blend"
     ranges = split_corners(pts, process.corner_max_deg if blend else process.corner_deg)
     for k, (a, b) in enumerate(ranges):
-        p, u_leg = pts[a:b + 1], u_all[a:b + 1]
+        p, u_leg, arcs = pts[a:b + 1], u_all[a:b + 1], []
         if blend:
-            p, u_new = round_corners(p, process.corner_deg, process.corner_radius_mm * MM, process.corner_max_deg,
+            p, u_new, arcs = round_corners(p, process.corner_deg, process.corner_radius_mm * MM, process.corner_max_deg,
                                      process.spacing_mm * MM / 4)
             u_leg = u_all[a] + u_new
         s0 = arclength(p)
         L = s0[-1]
-        m = max(2, int(np.ceil(L / (process.spacing_mm * MM) - 1e-9)) + 1)
+        # a leg with a rounded corner is sampled finely enough for the arc to be followed
+        spacing = min([process.spacing_mm * MM] + [(b - a) / CORNER_SAMPLES for a, b in arcs])
+        m = max(2, int(np.ceil(L / spacing - 1e-9)) + 1)
         s = np.linspace(0.0, L, m)
         u = np.interp(s, s0, u_leg)  # where each sample lies on the CSV polyline
         raw = _interp(s, s0, p)
@@ -184,8 +208,9 @@ def build_legs(seam: SeamPolyline, mesh_world: trimesh.Trimesh, world_T_body: np
             normal = mesh_normals(mesh_world, surface, faces, process.normal_smoothing_mm * MM)
             normal = _smooth_along(normal, s, process.normal_smoothing_mm * MM)
         tangent = unit(np.gradient(surface, s, axis=0))
+        x_dir = turn_through_corners(tangent, s, arcs)
         speed = np.interp(u, u_all, seam.speeds) if seam.speeds is not None else np.full(m, process.speed_mm_s * MM)
-        frames = reference_frames(surface, normal, tangent, process.standoff_mm * MM, process.tilt_deg * DEG)
+        frames = reference_frames(surface, normal, x_dir, process.standoff_mm * MM, process.tilt_deg * DEG)
         leg_id = seam.id if len(ranges) == 1 else f"{seam.id}.{k + 1}"
         legs.append(SeamLeg(leg_id, seam.id, s, surface, normal, tangent, frames, speed))
     return legs
