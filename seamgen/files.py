@@ -21,11 +21,20 @@ def sha256_file(path: str | Path) -> str:
     return h.hexdigest()
 
 
+def _umask() -> int:
+    old = os.umask(0o022)
+    os.umask(old)
+    return old
+
+
 def atomic_write_bytes(path: str | Path, data: bytes) -> None:
+    """Write `data` to `path` through a temporary name and a rename; the file gets the mode a
+    plain open() would give it (0666 less the umask), not mkstemp's private 0600."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
+        os.fchmod(fd, 0o666 & ~_umask())
         with os.fdopen(fd, "wb") as f:
             f.write(data)
             f.flush()
@@ -50,11 +59,12 @@ def staged_dir(final: str | Path) -> Iterator[Path]:
     """Build a directory under a temporary name and move it into place only on success.
 
     A failure inside the block leaves no half-written folder behind. An existing folder at
-    `final` is replaced as a whole when the block succeeds.
+    `final` is replaced as a whole when the block succeeds. The folder gets mkdir's mode.
     """
     final = Path(final)
     final.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(dir=final.parent, prefix=f".{final.name}.", suffix=".tmp"))
+    os.chmod(tmp, 0o777 & ~_umask())  # what mkdir gives, not mkdtemp's private 0700
     try:
         yield tmp
     except BaseException:
