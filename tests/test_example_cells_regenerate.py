@@ -12,7 +12,7 @@ import pytest
 from conftest import ROOT
 
 
-@pytest.mark.parametrize("cell", ["door_inner", "wheel_arch", "roof_ditch", "sill_step"])
+@pytest.mark.parametrize("cell", ["door_inner", "wheel_arch", "roof_ditch", "hem_corner", "sill_step"])
 def test_generator_reproduces_the_committed_files(cell, tmp_path):
     out = tmp_path / cell
     out.mkdir()
