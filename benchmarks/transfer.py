@@ -5,6 +5,7 @@ benchmarks/results/transfer.json.
 
     .venv/bin/python benchmarks/transfer.py [--n 8] [--seed 0] [--cells wheel_arch door_inner]
                                             [--xyz-mm 25] [--yaw-deg 2.5] [--tilt-deg 1] [--no-check]
+                                            [--smoothness-weight W] [--out FILE]
     .venv/bin/python benchmarks/transfer.py --table   # markdown tables of the last results
 
 A variant is the cell's own cell.yaml with body.xyz_mm and body.rpy_deg offset by seeded
@@ -52,10 +53,13 @@ def perturbations(n: int, seed: int, xyz_mm: float, yaw_deg: float, tilt_deg: fl
     return out
 
 
-def variant_cell(cell: str, folder: Path, p: dict) -> tuple[Path, dict]:
-    """cell.yaml of the variant in folder; returns (path, the body pose written)."""
+def variant_cell(cell: str, folder: Path, p: dict, smoothness_weight: float | None = None) -> tuple[Path, dict]:
+    """cell.yaml of the variant in folder (planner.smoothness_weight set when given);
+    returns (path, the body pose written)."""
     src = ROOT / "cells" / cell
     data = yaml.safe_load((src / "cell.yaml").read_text())
+    if smoothness_weight is not None:
+        data.setdefault("planner", {})["smoothness_weight"] = smoothness_weight
     body = data["body"]
     body["mesh"] = str((src / body["mesh"]).resolve())
     body["xyz_mm"] = [round(a + b, 3) for a, b in zip(body["xyz_mm"], p["dxyz_mm"])]
@@ -103,6 +107,9 @@ def figures(metrics: dict, gates: dict, wall: float) -> dict:
             "tracking_max_mm": t.get("max"), "axis_max_deg": a.get("max"),
             "joint_limit_margin_deg": metrics.get("joint_limit_margin_deg"),
             "min_wrist_angle_deg": metrics.get("min_wrist_angle_deg"), "wall_s": round(wall, 2),
+            # highest constant TCP speed of the planned (untimed) path, worst seam (None before issue 12)
+            "feasible_speed_mm_s": min((s["feasible_speed_mm_s"] for s in metrics.get("seams", [])
+                                        if s.get("feasible_speed_mm_s") is not None), default=None),
             "reasons": [s["reason"] for s in metrics.get("seams", []) if not s.get("ok", True)]}
 
 
@@ -116,7 +123,11 @@ def check(wc, outcome, folder: Path, policy_dir: Path | None) -> dict:
     t = time.perf_counter()
     res, _ = check_run(run)
     m = res.metrics
+    feas = [p["feasible_speed"] for p in m["check"]["timing"]["passes"]] if m.get("check", {}).get("timing") else []
+    worst = min(feas, key=lambda f: f["speed_mm_s"], default=None)
     return {"ok": bool(res.ok), "failed_gates": [k for k, v in res.gates.items() if not v],
+            "feasible_speed_mm_s": worst["speed_mm_s"] if worst else None,
+            "feasible_limit": worst,  # where and why (check.timing.passes[].feasible_speed)
             "cycle_time_s": m.get("cycle_time_s"), "min_clearance_mm": m.get("min_clearance_mm"),
             "collisions": m.get("collisions"), "wall_s": round(time.perf_counter() - t, 2),
             "first_failure": (m["check"]["failures"][0]["message"] if m["check"]["failures"] else None)}
@@ -171,6 +182,9 @@ def summarise(rows: list[dict]) -> dict:
             s["check_passed"] = sum(c["ok"] for c in cs)
             s["median_cycle_time_s"] = _med([c["cycle_time_s"] for c in cs])
             s["median_check_min_clearance_mm"] = _med([c["min_clearance_mm"] for c in cs])
+            s["median_feasible_speed_mm_s"] = _med([c.get("feasible_speed_mm_s") for c in cs])
+            s["min_feasible_speed_mm_s"] = min((c["feasible_speed_mm_s"] for c in cs
+                                                if c.get("feasible_speed_mm_s") is not None), default=None)
         out[m] = s
     ratios = [r["policy"]["wall_s"] / r["search"]["wall_s"] for r in rows if r["search"]["wall_s"]]
     if out["search"]["median_wall_s"]:
@@ -218,17 +232,18 @@ def table(result: dict) -> str:
         lines.append(f"| {cell} | {_f(r.get('median_per_variant'), 3)} | {a} / {b} | {c1} / {c2} / {c3} |")
     lines += ["", ("| cell | variant | dxyz mm | drpy ° | seam moved mm | policy: path, clearance mm (part), wall s | "
                    "search: path, clearance mm (part), wall s | naive: path, clearance mm | "
-                   "program policy / search: cycle s |"),
+                   "program policy / search: cycle s, feasible speed |"),
               "|---|---|---|---|---|---|---|---|---|"]
 
     def ck(x):
         k = x.get("check")
         if k is None:
             return "–"
+        feas = f", {_f(k['feasible_speed_mm_s'], 1)} mm/s" if k.get("feasible_speed_mm_s") is not None else ""
         if k["ok"]:
-            return _f(k["cycle_time_s"])
+            return _f(k["cycle_time_s"]) + feas
         where = (k["first_failure"] or "").split(", ", 1)[-1].split(":", 1)[0]
-        return f"fails ({', '.join(k['failed_gates'])}; {where})"
+        return f"fails ({', '.join(k['failed_gates'])}; {where}){feas}"
 
     def ok(x):
         return "pass" if x["ok"] else "FAIL " + ",".join(g for g in x["failed_gates"] if g != "all_seams_ok")
@@ -253,6 +268,8 @@ def main() -> None:
     ap.add_argument("--yaw-deg", type=float, default=2.5, help="bound of the turn about z")
     ap.add_argument("--tilt-deg", type=float, default=1.0, help="bound of roll and pitch")
     ap.add_argument("--no-check", action="store_true", help="skip check_run of the policy and search runs")
+    ap.add_argument("--smoothness-weight", type=float, default=None,
+                    help="planner.smoothness_weight of every variant (default: the cell's)")
     ap.add_argument("--no-nominal", action="store_true", help="skip the unperturbed reference run")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "transfer.json")
     ap.add_argument("--table", action="store_true", help="print the markdown tables of --out and exit")
@@ -273,7 +290,8 @@ def main() -> None:
                           "python": platform.python_version()},
               "load_average_start": [round(x, 2) for x in os.getloadavg()], "seed": args.seed, "n": args.n,
               "bounds": {"xyz_mm": args.xyz_mm, "yaw_deg": args.yaw_deg, "roll_pitch_deg": args.tilt_deg},
-              "perturbations": perts, "check": not args.no_check, "cells": {}}
+              "perturbations": perts, "check": not args.no_check, "smoothness_weight": args.smoothness_weight,
+              "cells": {}}
     with tempfile.TemporaryDirectory(prefix="seamgen-transfer-") as tmp:
         for cell in args.cells:
             src = ROOT / "cells" / cell / "cell.yaml"
@@ -284,7 +302,7 @@ def main() -> None:
             todo += [(f"v{i}", p) for i, p in enumerate(perts)]
             for name, p in todo:
                 folder = Path(tmp) / cell / name
-                cell_yaml, pose = variant_cell(cell, folder, p)
+                cell_yaml, pose = variant_cell(cell, folder, p, args.smoothness_weight)
                 row = {"variant": name, "perturbation": p, "body_pose": pose,
                        **run_variant(cell, cell_yaml, folder, None if name == "nominal" else nominal, not args.no_check)}
                 if name == "nominal":

@@ -1,8 +1,9 @@
 """Hypothesis strategies: random controller-neutral motion lists (seamgen.program.motionlist)
 for the post-processors' round-trip tests. Poses are random rigid transforms, joint values
 random within +-180 deg (A5 away from 0 so configuration labels are well defined), speeds,
-blend distances and gun delays random; names are random seam ids (sanitised by the
-exporters)."""
+blend distances and gun delays random, the dosing (seamgen.bead.Dosing: mode, factor, lead,
+clamp, signal) random or absent; names are random seam ids (sanitised by the exporters).
+assert_flows checks a ProgramImage's dosing switches against the motion list."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ import numpy as np
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
+from seamgen.bead.model import Dosing
 from seamgen.program.config import kuka_status_turn
 from seamgen.program.motionlist import Frame, GunEvent, Lin, MotionList, Ptp, SeamProgram
 
@@ -83,8 +85,19 @@ def seam_programs(draw, index: int):
     guns = (GunEvent(True, on, round(draw(st.floats(-200.0, 200.0)), 1), t),
             GunEvent(False, off, round(draw(st.floats(-200.0, 200.0)), 1), t))
     L = draw(st.floats(0.01, 5.0))
+    flow = (first_lin, len(moves) - 1) if draw(st.integers(0, 4)) else None  # mostly dosed
     return SeamProgram(seam, tuple(moves), guns, L, draw(st.integers(n_lin, 5000)), draw(st.floats(0, 3e-4)),
-                       draw(st.floats(0, 0.008)), L * 0.9, draw(st.integers(1, 4000)))
+                       draw(st.floats(0, 0.008)), L * 0.9, draw(st.integers(1, 4000)), flow)
+
+
+@st.composite
+def dosings(draw):
+    """A random Dosing as a cell gives it (offset 0; output 1 or 2, what every controller has)."""
+    lo = draw(st.sampled_from([0.0, 0.05, 0.125]))
+    return Dosing(mode=draw(st.sampled_from(["speed_proportional", "constant"])), factor=draw(st.floats(0.5, 20.0)),
+                  minimum=lo, maximum=draw(st.floats(lo + 0.1, 1.0)), lag_s=0.03, lead_s=draw(st.floats(0.0, 0.2)),
+                  nominal_speed_m_s=draw(st.floats(0.01, 0.3)),
+                  signal=draw(st.sampled_from(["SEAL_FLOW", "FLOW2", "Bead_Q"])), output=draw(st.integers(1, 2)))
 
 
 @st.composite
@@ -102,4 +115,31 @@ def motion_lists(draw, max_seams: int = 3):
         robroot=Frame("robroot", draw(poses()), "world"), seams=seams, final=final,
         vel_ptp_pct=draw(st.sampled_from([10.0, 25.0, 50.0, 100.0])), tol_pos_m=0.0003,
         tol_ang_rad=np.radians(0.5), configs=SyntheticConfigs(phi, wx),
+        dosing=draw(st.one_of(st.none(), dosings(), dosings())),
     )
+
+
+def assert_flows(ml, im, lead: bool = True, factor_tol: float = 5e-5):
+    """im.flows: per dosed seam pass one on switch before its first LIN and one off switch at
+    the step after its last (steps: home, the seams' moves, the vias back, home), with the
+    motion list's dosing (factor per m/s, lead_s unless lead=False (0 then), clamp; constant:
+    offset = the clamped value at the nominal speed), in that order."""
+    want, base = [], 1
+    for sp in ml.seams:
+        if ml.dosing is not None and sp.flow is not None:
+            want += [(True, base + sp.flow[0]), (False, base + sp.flow[1] + 1)]
+        base += len(sp.moves)
+    assert [(f.on, f.step) for f in im.flows] == want
+    d = ml.dosing
+    for f in im.flows:
+        assert f.signal == d.signal and f.output == d.output
+        if not f.on:
+            continue
+        assert f.mode == d.mode
+        if d.mode == "constant":
+            value = float(d.command([d.nominal_speed_m_s])[0])
+            assert f.factor == 0 and abs(f.offset - value) <= 0.5e-4 + 1e-12 and f.lead_s == 0
+            continue
+        assert abs(f.factor - d.factor) <= factor_tol and f.offset == 0
+        assert abs(f.lead_s - (d.lead_s if lead else 0.0)) <= 0.5e-3 + 1e-12
+        assert abs(f.minimum - d.minimum) <= 0.5e-3 + 1e-12 and abs(f.maximum - d.maximum) <= 0.5e-3 + 1e-12

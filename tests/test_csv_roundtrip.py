@@ -13,7 +13,7 @@ from conftest import export_to
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
-from strategies import motion_lists, poses
+from strategies import assert_flows, motion_lists, poses
 
 from seamgen.errors import ProgramError
 from seamgen.motion.trajectory import Trajectory
@@ -91,20 +91,23 @@ def assert_image_matches(im, ml, world_pos_tol=2e-5, world_rot_tol=5e-6):
 @given(motion_lists(), trajectories())
 def test_random_exports_round_trip_and_image(ml, traj):
     files = csvout.render(ml, traj=traj)
-    assert sorted(files) == ["frames.csv", "joints.csv", "path.csv", "points.csv"]
+    dosed = ["dosing.csv"] if ml.dosing is not None and any(sp.flow for sp in ml.seams) else []
+    assert sorted(files) == sorted(["frames.csv", "joints.csv", "path.csv", "points.csv", *dosed])
     doc = csvout.parse(files)
     assert doc == csvout.lower(ml, traj=traj)
     assert csvout.format(doc) == files
     assert csvout.parse({**files, "export.json": "{}"}) == doc
     assert len(doc.get("joints.csv").rows) == len(doc.get("path.csv").rows) == traj.n_samples
     assert_image_matches(csvout.image(doc), ml)
+    assert_flows(ml, csvout.image(doc), factor_tol=5e-6)
 
 
 @settings(max_examples=30, deadline=None)
 @given(motion_lists())
 def test_without_trajectory_points_and_frames(ml):
     files = csvout.render(ml)
-    assert sorted(files) == ["frames.csv", "points.csv"]
+    dosed = ["dosing.csv"] if ml.dosing is not None and any(sp.flow for sp in ml.seams) else []
+    assert sorted(files) == sorted(["frames.csv", "points.csv", *dosed])
     assert csvout.format(csvout.parse(files)) == files
 
 
@@ -120,7 +123,7 @@ def door(checked_run, tmp_path_factory):
 
 def test_door_export_round_trips_every_file(door):
     run, files = door
-    assert sorted(files) == ["frames.csv", "joints.csv", "path.csv", "points.csv"]
+    assert sorted(files) == ["dosing.csv", "frames.csv", "joints.csv", "path.csv", "points.csv"]
     doc = csvout.parse(files)
     out = csvout.format(doc)
     for name in files:

@@ -196,7 +196,8 @@ def test_csv_export(door_run, motion, capsys, tmp_path):
     out = tmp_path / "csv"
     code, _, err = run_cli(["export", door_run, "--format", "csv", "--out", out], capsys)
     assert code == 0, err
-    assert sorted(p.name for p in out.iterdir()) == ["export.json", "frames.csv", "joints.csv", "path.csv", "points.csv"]
+    assert sorted(p.name for p in out.iterdir()) == ["dosing.csv", "export.json", "frames.csv", "joints.csv", "path.csv",
+                                                     "points.csv"]
     j = np.genfromtxt(out / "joints.csv", delimiter=",", names=True, dtype=None, encoding="utf-8")
     assert len(j) == traj.n_samples
     q = np.column_stack([j[f"a{i + 1}_deg"] for i in range(6)])

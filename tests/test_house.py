@@ -25,15 +25,16 @@ ROOMS = {
     "place": {"collision", "geometry", "robots"},
     "workcell": {"cell", "collision", "geometry", "place", "robots"},
     "runfolder": {"motion", "workcell"},
-    "plan": {"collision", "gates", "geometry"},
-    "rl": {"collision", "geometry", "plan", "sim"},
+    "plan": {"collision", "gates", "geometry", "motion"},
+    "rl": {"collision", "geometry", "motion", "plan", "sim"},
     "check": {"bead", "collision", "gates", "geometry", "motion"},
     "program": {"bead", "geometry", "motion"},
     "verify": {"bead", "check", "collision", "gates", "geometry", "motion", "program", "robots"},
     "report": {"bead", "check", "collision", "motion", "runfolder"},
     "regress": {"check", "program", "rl", "runfolder", "verify", "workcell"},
-    "cli": {"cell", "check", "place", "plan", "program", "regress", "report", "rl", "robots", "runfolder", "verify",
-            "workcell"},
+    "tune": {"cell", "plan", "rl"},
+    "cli": {"cell", "check", "place", "plan", "program", "regress", "report", "rl", "robots", "runfolder", "tune",
+            "verify", "workcell"},
 }
 
 

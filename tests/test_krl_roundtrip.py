@@ -15,7 +15,7 @@ import pytest
 from conftest import run_cli
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from strategies import motion_lists, SyntheticConfigs
+from strategies import assert_flows, motion_lists, SyntheticConfigs
 
 from seamgen.errors import ProgramError
 from seamgen.program import krl
@@ -120,6 +120,7 @@ def test_random_motion_lists_round_trip_in_both_styles(ml):
         assert krl.format(doc) == files  # byte for byte
         im = krl.image(doc)
         assert_image_of(ml, im)
+        assert_flows(ml, im)
         assert im.meta["style"] == ("inline" if inline else "expert")
         images.append(im)
     assert_same_motion(*images)

@@ -77,3 +77,41 @@ def test_dp_picks_least_motion_and_wraps_the_rotation_circle():
     k = np.array([0, 35])
     assert _dp(Q2, valid, k, np.ones(6), v, np.zeros(6), 0)[0] is None
     assert list(_dp(Q2, valid, k, np.ones(6), v, np.zeros(6), 36)[0]) == [1, 0]
+
+
+def test_smoothness_cost_picks_the_path_with_less_joint_acceleration(plate_cell):
+    """Two branches that cannot switch: branch 0 zig-zags (least joint motion), branch 1
+    moves steadily (more motion, no acceleration). The plain DP takes branch 0; with the
+    smoothness cost it takes branch 1, whose max |q''(s)| is lower and whose feasible
+    constant speed (motion.timing.path_feasible_speed) is higher."""
+    from seamgen.motion.timing import Limits, path_feasible_speed
+    from seamgen.plan.search import Smoothness, _dp
+
+    wc = load_workcell(None, None, plate_cell / "cell.yaml")
+    lim = Limits.from_cell(wc.robot, wc.cell.motion)
+    M = 12
+    s = np.arange(M) * 0.005
+    Q = np.repeat(wc.home[None, None], 2, axis=1).repeat(M, axis=0)  # (M, 2, 6)
+    Q[:, 0, 0] += 0.002 * (np.arange(M) % 2)  # zig-zag: 11 steps of 2 mrad
+    Q[:, 1, 0] += 0.003 * np.arange(M)  # steady: 11 steps of 3 mrad, the same start
+    valid, k = np.ones((M, 2), bool), np.array([0, 5])  # rotation indices 5 apart: no switching
+    v, step = wc.chain.robot.velocity, np.full(6, 1.0)
+    plain, _ = _dp(Q, valid, k, step, v, wc.home)
+    sm = Smoothness(s, np.full(M, 0.1), lim.acceleration, lim.jerk, 1.0)
+    smooth, _ = _dp(Q, valid, k, step, v, wc.home, 0, sm)
+    assert set(plain.tolist()) == {0} and set(smooth.tolist()) == {1}
+    q0, q1 = Q[np.arange(M), plain], Q[np.arange(M), smooth]
+    acc = [np.abs(np.diff(q, 2, axis=0)).max() / 0.005**2 for q in (q0, q1)]
+    assert acc[1] < 0.01 * acc[0]
+    f0, f1 = (path_feasible_speed(wc.chain, s, q, lim)["speed_mm_s"] for q in (q0, q1))
+    assert f1 > 2 * f0
+
+
+def test_plan_metrics_report_the_feasible_speed_per_seam(plate_cell):
+    """Per seam: the highest constant TCP speed of the planned path, on the path as check
+    conditions it and raw, with the limit that binds."""
+    wc = load_workcell(None, None, plate_cell / "cell.yaml")
+    seam = plan(wc, "search").metrics["seams"][0]
+    assert seam["feasible_speed_mm_s"] > 0 and seam["feasible_speed_raw_mm_s"] > 0
+    assert seam["feasible_limit"]["limit"] in ("velocity", "acceleration", "jerk")
+    assert 0 <= seam["feasible_limit"]["at_seam_mm"] <= seam["length_mm"] + 1e-6

@@ -18,7 +18,7 @@ import pytest
 from conftest import ROOT, run_cli
 from hypothesis import HealthCheck, given, settings
 from scipy.spatial.transform import Rotation
-from strategies import motion_lists
+from strategies import assert_flows, motion_lists
 
 from seamgen.errors import ProgramError
 from seamgen.program import rapid
@@ -245,6 +245,7 @@ def test_render_parse_format_round_trip(ml):
     assert len(got) == len(want)
     for (k, d, on), (on_w, k_w, d_w) in zip(got, sorted(want, key=lambda w: (w[1], w[2]))):
         assert (k, on) == (k_w, on_w) and abs(d - d_w) < 1e-9
+    assert_flows(ml, im, factor_tol=5e-6)  # ScaleValue per mm/s with 8 decimals
 
 
 @settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])

@@ -126,6 +126,31 @@ def test_float64_state_agrees_to_1e9(wheel):
     assert worst <= 1e-9
 
 
+def test_joint_accel_term_penalises_a_jerky_step_in_both_envs(wheel):
+    """Joint actions: repeating a joint velocity keeps q'(s) (only the spacing of the
+    samples varies), reversing it is a jerk: the term is larger for the reversal, 0 on the
+    first step, and equal in both envs to 1e-9."""
+    wc, scene, starts = wheel
+    cfg = EnvConfig(action="joint", start_noise_rad=0.0)
+    a = np.array([0.3, -0.2, 0.1, 0.2, -0.1, 0.2])
+    got = {}
+    for name, second in (("smooth", a), ("jerky", -a)):
+        env = SeamEnv(wc, starts, cfg, scene=scene)
+        env.reset(seed=0, options={"leg": 0, "noise": False})
+        venv = BatchSeamEnv(wc, starts, 1, cfg, scene=scene)
+        venv.set_options({"leg": 0, "noise": False})
+        venv.reset()
+        terms = []
+        for act in (a, second):
+            info = env.step(act)[4]
+            vinfo = venv.step(act[None])[3][0]
+            assert abs(info["terms"]["joint_accel"] - vinfo["terms"]["joint_accel"]) <= 1e-9
+            terms.append(info["terms"]["joint_accel"])
+        assert terms[0] == 0.0
+        got[name] = terms[1]
+    assert got["jerky"] < 100 * got["smooth"] <= 0.0
+
+
 def _raw_step(venv):
     """step_wait without the auto-reset's float32 reward cast: the float64 reward."""
     captured = {}

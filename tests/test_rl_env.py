@@ -11,7 +11,8 @@ import pytest
 
 from seamgen.rl.config import EnvConfig, RewardWeights
 from seamgen.rl.env import SeamEnv, SeamTrack, make_clearance_sim, start_configs
-from seamgen.rl.rewards import action_rate_term, clearance_penalty, saturating, step_reward
+from seamgen.rl.rewards import accel_use, action_rate_term, clearance_penalty, joint_accel_term, saturating, \
+    step_reward
 from seamgen.units import DEG, MM
 from seamgen.workcell import load_workcell
 
@@ -188,7 +189,8 @@ def test_reward_terms_are_pure_functions():
     assert saturating(0.5, 1.0) == pytest.approx(1 / 3) and saturating(1e6, 1.0) < 1.0 and saturating(3.0, 0) == 3.0
     assert terms == pytest.approx({"alive": w.alive, "distance": -w.distance * saturating(0.5, w.distance_knee_mm),
                                    "axis": -w.axis * saturating(1.0, w.axis_knee_deg),
-                                   "clearance": -0.25 * w.clearance, "action_rate": 0.0, "terminal": 0.0})
+                                   "clearance": -0.25 * w.clearance, "action_rate": 0.0, "joint_accel": 0.0,
+                                   "terminal": 0.0})
     assert r == pytest.approx(sum(terms.values()))
     r, terms = step_reward(w, 0.0, 0.0, np.array([1.0]), 0.015, np.zeros(6), np.zeros(6), True)
     assert terms["alive"] == 0 and r == w.terminal
@@ -219,3 +221,21 @@ def test_only_seamgen_sim_imports_pybullet():
         names = {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
         names |= {n.module or "" for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
         assert not any(n.split(".")[0] == "pybullet" for n in names), path
+
+
+def test_joint_accel_term_is_the_acceleration_use_at_the_process_speed():
+    """q''(s) = 2 rad/m² on joint 1 at 0.1 m/s against 0.04 rad/s²: use 0.5; a step that keeps
+    the last step's q'(s) costs nothing, one that reverses it costs more than one that bends."""
+    acc = np.full(6, 0.04)
+    prev = np.zeros(6)
+    now = np.zeros(6)
+    now[0] = 0.01  # q'(s) changed by 0.01 rad/m over 5 mm
+    use = accel_use(prev, now, 0.005, 0.1, acc)
+    assert use[0] == pytest.approx(0.5) and np.all(use[1:] == 0)
+    w = RewardWeights().joint_accel
+    assert joint_accel_term(use, w) == pytest.approx(-w * 0.25)
+    d = np.full(6, 0.2)
+    smooth, bend, reverse = (joint_accel_term(accel_use(d, x, 0.005, 0.1, acc), 1.0) for x in (d, 0.5 * d, -d))
+    assert smooth == 0.0 and reverse < bend < 0
+    r0, t0 = step_reward(RewardWeights(), 0.0, 0.0, np.array([1.0]), 0.015, np.zeros(6), np.zeros(6), False, use)
+    assert t0["joint_accel"] == pytest.approx(-w * 0.25) and r0 == pytest.approx(sum(t0.values()))

@@ -12,7 +12,7 @@ import pytest
 
 from conftest import ROOT, run_cli
 
-CELLS = ("door_inner", "wheel_arch", "roof_ditch")
+CELLS = tuple(sorted(p.name for p in (ROOT / "cells").iterdir() if (p / "policy").is_dir()))  # every example cell
 
 
 def _close(a: float, b: float, rel: float = 0.01, abs_: float = 1e-4) -> bool:

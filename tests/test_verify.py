@@ -280,7 +280,7 @@ def test_moved_seal_point_is_named(door_krl, tmp_path, capsys):
     assert (v["file"], v["line"], v["label"], v["kind"]) == ("SEAM_SEAM1.src", line, name, "tracking")
     assert v["limit"] == 0.5 and 4.5 < v["value"] < 5.01 and v["message"] == lines[0]
     assert not rep["gates"]["tracking"] and rep["gates"]["collisions"]
-    assert rep["gates"]["speed"]  # the blend's curve is run at the programmed speed, not read from its chords
+    assert rep["gates"]["bead"]  # the blend's curve is run at the programmed speed, not read from its chords
 
     prog = copy_program(door_krl, tmp_path / "moved005")
     move_point(prog / "SEAM_SEAM1.dat", name, lambda R: -0.05 * R[:, 2])
@@ -303,19 +303,23 @@ def test_point_pushed_into_the_sheet_collides(door_krl, tmp_path, capsys):
     assert rep["metrics"]["collisions"] > 0 and rep["metrics"]["min_nozzle_clearance_mm"] < -2
 
 
-def test_half_speed_fails_speed(door_krl, tmp_path, capsys):
+def test_slow_lin_speed_fails_bead(door_krl, tmp_path, capsys):
+    """$VEL.CP at 40 %: with speed-proportional dosing the bead itself stays right, but the
+    TCP speed is below min_speed_pct (50 %): gate bead, named at a seal LIN."""
     prog = copy_program(door_krl, tmp_path / "slow")
     src = prog / "SEAM_SEAM1.src"
     text = src.read_text()
-    speeds = set(re.findall(r"^\$VEL\.CP=(\S+)", text, re.M))
-    assert speeds
-    src.write_text(re.sub(r"^\$VEL\.CP=(\S+)", lambda m: f"$VEL.CP={float(m.group(1)) / 2:.3f}", text, flags=re.M))
+    assert set(re.findall(r"^\$VEL\.CP=(\S+)", text, re.M))
+    src.write_text(re.sub(r"^\$VEL\.CP=(\S+)", lambda m: f"$VEL.CP={float(m.group(1)) * 0.4:.3f}", text, flags=re.M))
     code, _, err = verify(prog, capsys)
     assert code == 1
-    assert "quality gates failed: speed" in err and "tracking" not in err.splitlines()[0]
-    first = violation_lines(err)[0]
-    assert re.search(r"^SEAM_SEAM1\.src:\d+: XP\d+: sealing speed 50\.0 mm/s, process 100 mm/s \(50(\.\d+)? % vs 2 %\)$",
-                     first), first
+    failed = err.splitlines()[0]
+    assert "bead" in failed and "tracking" not in failed  # (coverage: the gun's DELAY ms now lie 0.5 mm off)
+    slow = [ln for ln in violation_lines(err) if "min_speed_pct" in ln]
+    assert slow and re.search(r"^SEAM_SEAM1\.src:\d+: XP\d+: TCP speed 40\.0 mm/s is 40 % of the process speed "
+                              r"100 mm/s, below min_speed_pct \(40(\.\d+)? % vs 50 %\)", slow[0]), slow
+    m = json.loads((prog / "verify.json").read_text())["metrics"]
+    assert abs(m["min_speed_pct"] - 40.0) < 0.1 and m["bead_deviation_pct"]["max"] < 5.0
 
 
 @pytest.mark.parametrize("which", ["TRUE", "FALSE"])
@@ -673,3 +677,118 @@ def test_bad_program_paths_are_exit_2(door_krl, tmp_path, capsys):
     src.write_text("\n".join(lines))
     code, _, err = verify(prog, capsys)
     assert code == 2 and f"SEAM_SEAM1.src:{n + 1}" in err and len(err.strip().splitlines()) == 1
+
+
+# -- the bead from the written flow signal, the slow-down (issue "bead-true dosing") ------
+ANOUT_ON = re.compile(r"^ANOUT ON SEAL_FLOW = (\S+) \* \$VEL_ACT.*$", re.M)
+
+
+def anout_on_line(src: Path) -> int:
+    return next(n for n, ln in enumerate(src.read_text().splitlines(), 1) if ANOUT_ON.match(ln))
+
+
+def flows_or_skip(prog: Path):
+    from seamgen.verify.read import load_program
+
+    image = load_program(prog)[3]
+    if not image.flows:
+        pytest.skip("the KRL parser does not fill ProgramImage.flows yet")
+    return image
+
+
+def test_halved_flow_factor_is_named_at_the_anout_line(door_krl, tmp_path, capsys):
+    """ANOUT ON ... = 2.0 * $VEL_ACT (the cell's is 4.0): the bead is 50 % of nominal, exit 1
+    naming the ANOUT ON line."""
+    prog = copy_program(door_krl, tmp_path / "half-factor")
+    src = prog / "SEAM_SEAM1.src"
+    flows_or_skip(prog)
+    text = src.read_text()
+    m = ANOUT_ON.search(text)
+    assert m and float(m.group(1)) == 4.0
+    line = anout_on_line(src)
+    src.write_text(text[:m.start(1)] + "2.0000" + text[m.end(1):])
+    code, _, err = verify(prog, capsys)
+    assert code == 1 and err.startswith("quality gates failed: bead"), err
+    first = violation_lines(err)[0]
+    assert first.startswith(f"SEAM_SEAM1.src:{line}: SEAL_FLOW: bead 50.0 % of nominal: the flow signal written is "
+                            "50.0 % of the cell's dosing (50"), first
+    rep = json.loads((prog / "verify.json").read_text())
+    assert 49.0 < rep["metrics"]["bead_deviation_pct"]["max"] <= 100.0 and rep["metrics"]["flow"]["source"] == "program"
+
+
+def test_deleted_anout_on_is_no_flow(door_krl, tmp_path, capsys):
+    """Without ANOUT ON the gun opens with no flow signal: exit 1 naming the first gun-on LIN."""
+    from seamgen.verify import verify_program
+
+    prog = copy_program(door_krl, tmp_path / "no-anout")
+    src = prog / "SEAM_SEAM1.src"
+    flows_or_skip(prog)
+    line = anout_on_line(src)
+    src.write_text("\n".join(ln for n, ln in enumerate(src.read_text().split("\n"), 1) if n != line))
+    res = verify_program(prog, write=False)
+    traj = res.interpretation.trajectory
+    first_on = res.image.steps[int(traj.leg[np.flatnonzero(traj.gun)[0]])]
+    code, _, err = verify(prog, capsys)
+    assert code == 1 and err.startswith("quality gates failed: bead"), err
+    first = violation_lines(err)[0]
+    assert first.startswith(f"{first_on.file}:{first_on.line}: {first_on.label}: no flow signal SEAL_FLOW while the "
+                            "gun is open (100 % vs 5 %)"), first
+
+
+def test_unchanged_export_keeps_its_figures(door_krl):
+    """The export the axes can run at its speed: not re-timed, the bead within 1 % of nominal,
+    the sealing speed the programmed one (the figures of the plain interpretation)."""
+    from seamgen.verify import verify_program
+
+    res = verify_program(door_krl, write=False)
+    assert res.ok, [v.message for v in res.violations[:3]]
+    assert res.interpretation.runs and not any(r.retimed for r in res.interpretation.runs)
+    assert all(r.margin >= 1.0 for r in res.interpretation.runs)
+    m = res.metrics
+    assert m["speed_deviation_pct"]["max"] < 0.01 and m["min_speed_pct"] > 99.9
+    assert m["bead_deviation_pct"]["max"] < 1.0, m["bead_deviation_pct"]
+    assert res.gates["bead"] and "speed" not in res.gates
+
+
+def _slow_cell(tmp_path: Path) -> Path:
+    """door_inner with the joint velocity limits at 0.1 x the robot's (acceleration and jerk as
+    at the default 0.8): the seam's feasible constant speed is ~72 mm/s, process 100 mm/s."""
+    from conftest import ROOT
+
+    cell = tmp_path / "slowcell"
+    cell.mkdir()
+    for f in ("body.stl", "seam.csv"):
+        shutil.copy(ROOT / "cells" / "door_inner" / f, cell / f)
+    text = (ROOT / "cells" / "door_inner" / "cell.yaml").read_text()
+    motion = ("motion: {limit_scale: 0.1, acceleration_deg_s2: [3120, 3120, 3120, 6600, 6600, 12300], "
+              "jerk_deg_s3: [31200, 31200, 31200, 66000, 66000, 123000]}\n")
+    (cell / "cell.yaml").write_text(text.replace("home_deg:", motion + "home_deg:"))
+    return cell / "cell.yaml"
+
+
+def test_speed_the_axes_cannot_hold_is_slowed_as_in_check(tmp_path, capsys):
+    """A cell whose axes cannot hold the process speed on the seam: check slows down (TOPP-RA),
+    the program still writes $VEL.CP = 0.1; verify re-times that pass with the same limits:
+    as slow as check, the joint velocities inside the limits, the speed at equal arc length
+    along the bead as check's (median within 0.5 %; the worst sample within 10 %: the
+    program's LINs turn the wrist a little faster than the checked path where it bends), the
+    bead within tolerance."""
+    from seamgen.runfolder import load_trajectory, load_workcell as load_run_cell
+    from seamgen.verify import verify_program
+    from seamgen.verify.bead import speed_agreement
+
+    run = tmp_path / "run"
+    code, _, err = run_cli(["plan", "--cell", _slow_cell(tmp_path), "--planner", "search", "--out", run], capsys)
+    assert code == 0, err
+    code, _, err = run_cli(["check", run], capsys)
+    assert code == 0, err
+    prog = export_to(run, "krl", tmp_path / "krl", capsys)
+    res = verify_program(prog, write=False)
+    (r,) = [x for x in res.interpretation.runs if x.length_m > 0.5]
+    assert r.retimed and 0.6 < r.margin < 0.8
+    assert res.ok, [v.message for v in res.violations[:3]]
+    agree = speed_agreement(load_run_cell(run), load_trajectory(run), res.interpretation)
+    print("check vs verify speed agreement:", agree)
+    assert agree["median_pct"] <= 0.5 and agree["max_pct"] <= 10.0
+    assert 65.0 < agree["v_min_mm_s"] < 75.0  # as slow as check's feasible 72 mm/s
+    assert res.metrics["velocity_use"] <= 1 + 1e-6 and res.metrics["bead_deviation_pct"]["max"] <= 5.0

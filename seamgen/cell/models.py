@@ -156,7 +156,7 @@ class Planner(Frozen):
     limit_margin_deg: float = Field(2.0, ge=0)  # keep joints this far inside their limits
     # search: weight of the joint acceleration + jerk use at the process speed against the
     # joint-motion cost (0: off; docs/cell.md)
-    smoothness_weight: float = Field(1.0, ge=0)
+    smoothness_weight: float = Field(0.0, ge=0)
 
     @field_validator("axis_rotation_deg")
     @classmethod

@@ -211,6 +211,24 @@ def feasible_speed(path, grid, on, pnorm, vel, acc, joint_names, sd_jerk) -> dic
             "limit": ("velocity", "acceleration", "jerk")[which[k]], "at_path_s": float(grid[on][k])}
 
 
+def path_feasible_speed(chain, s: np.ndarray, q: np.ndarray, limits: Limits) -> dict:
+    """`feasible_speed` of an untimed joint path q (M, n) over TCP arc length s (M,), the
+    whole path taken as gun-on, without TOPP-RA: the same cubic spline, grid, ||dp/ds|| and
+    path-shape jerk cap as `time_pass` (which sees the seam inside its approach and
+    retreat, so the spline differs near the seam ends). at_path_s is relative to s[0]."""
+    s = np.asarray(s, float)
+    path = toppra.SplineInterpolator(s, np.asarray(q, float))
+    L = float(s[-1] - s[0])
+    grid = np.linspace(float(s[0]), float(s[-1]), max(MIN_GRID, int(np.ceil(L / GRID_M))) + 1)
+    Jp = chain.jacobian(path(grid))[:, :3, :]
+    pnorm = np.linalg.norm(np.einsum("kij,kj->ki", Jp, path(grid, 1)), axis=1)
+    sd_jerk = _jerk_speed_cap(path, grid, limits.jerk)
+    on = np.ones(len(grid), bool)
+    out = feasible_speed(path, grid, on, pnorm, limits.velocity, limits.acceleration, chain.robot.joint_names, sd_jerk)
+    out["at_path_s"] -= float(s[0])
+    return out
+
+
 def time_pass(chain, pas: CartesianPass, limits: Limits, dt: float) -> TimedPass:
     t0 = time.perf_counter()
     path = toppra.SplineInterpolator(pas.s, pas.q)
@@ -360,3 +378,32 @@ def time_program(chain, program: Program, limits: Limits, dt: float) -> tuple[Tr
         gun_on_t=np.array(on_t, float), gun_off_t=np.array(off_t, float))
     info["cycle_time_s"] = round(traj.duration, 4)
     return traj, info
+
+
+# -- whether a path can be run at its commanded speed ---------------------------------------
+def speed_margin(chain, pas: CartesianPass, limits: Limits) -> tuple[float, float]:
+    """How far the joints allow the pass's TCP-speed bound (pas.speed) at constant speed, on
+    the grid and with the limits `time_pass` uses: min over the gridpoints of (highest path
+    speed the joint velocity |q'| ṡ <= v, the acceleration |q''| ṡ² <= a and, where
+    time_pass applies it, the path-shape jerk cap allow) / (the bound). >= 1: the whole
+    path can be run at the commanded speed. Returns (that ratio, path s where it is lowest)."""
+    path = toppra.SplineInterpolator(pas.s, pas.q)
+    L = float(pas.s[-1])
+    grid = np.linspace(0.0, L, max(MIN_GRID, int(np.ceil(L / GRID_M))) + 1)
+    qg, d1, d2 = path(grid), path(grid, 1), np.abs(path(grid, 2))
+    Jp = chain.jacobian(qg)[:, :3, :]
+    pnorm = np.linalg.norm(np.einsum("kij,kj->ki", Jp, d1), axis=1)
+    sd_tcp = pas.speed(grid) / np.maximum(pnorm, 1e-9)
+    sd_jerk = _jerk_speed_cap(path, grid, limits.jerk)
+    on = (grid >= pas.s_on) & (grid <= pas.s_off)
+    w = float(np.max(2 * limits.acceleration / limits.jerk))
+    guard = float(pas.speed_v.max()) * w / 2 + GUARD_M
+    near = (grid >= pas.s_on - guard) & (grid <= pas.s_off + guard)
+    with np.errstate(divide="ignore"):
+        sv = np.min(limits.velocity / np.abs(d1), axis=1)
+        sa = np.min(np.sqrt(limits.acceleration / d2), axis=1)
+    sd_ok = np.minimum(sv, sa)
+    sd_ok = np.where(near & ~on, sd_ok, np.minimum(sd_ok, sd_jerk))
+    ratio = sd_ok / np.maximum(sd_tcp, 1e-12)
+    k = int(np.argmin(ratio))
+    return float(ratio[k]), float(grid[k])

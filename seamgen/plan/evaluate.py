@@ -84,12 +84,41 @@ def first_failure(ev: PathEval, wc) -> tuple[int, str] | None:
     return None
 
 
+def feasible_speed(wc, ev: PathEval) -> dict:
+    """Highest constant TCP speed the joints allow along the planned path of one leg
+    (`seamgen.motion.timing.path_feasible_speed`: velocity, acceleration and path-shape
+    jerk at constant speed, the limits `seamgen check` times with), on the path as check
+    conditions it (`smooth_orientation`, motion.smoothing_mm) and on the raw path. Keys:
+    feasible_speed_mm_s (conditioned; the raw one where conditioning fails),
+    feasible_speed_raw_mm_s, feasible_limit {limit, joint, at_seam_mm}."""
+    from seamgen.motion.assembly import AXIS_SHARE, MotionError, smooth_orientation
+    from seamgen.motion.timing import Limits, path_feasible_speed
+
+    chain, cell = wc.chain, wc.cell
+    limits = Limits.from_cell(wc.robot, cell.motion)
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(ev.tcp[:, :3, 3], axis=0), axis=1))])
+    if len(s) < 3 or np.any(np.diff(s) <= 1e-9):
+        return {"feasible_speed_mm_s": None, "feasible_speed_raw_mm_s": None, "feasible_limit": None}
+    raw = path_feasible_speed(chain, s, ev.q, limits)
+    out = raw
+    if len(ev.q) == len(ev.leg.s):
+        try:
+            qc, _ = smooth_orientation(chain, ev.q, ev.leg.frames[:, :3, 2], cell.motion.smoothing_mm * MM,
+                                       AXIS_SHARE * cell.process.axis_tolerance_deg * DEG, f"seam {ev.leg.id!r}")
+            out = path_feasible_speed(chain, s, qc, limits)
+        except MotionError:
+            pass
+    at = float(np.interp(out["at_path_s"], s, ev.leg.s)) if len(s) == len(ev.leg.s) else out["at_path_s"]
+    return {"feasible_speed_mm_s": out["speed_mm_s"], "feasible_speed_raw_mm_s": raw["speed_mm_s"],
+            "feasible_limit": {"limit": out["limit"], "joint": out["joint"], "at_seam_mm": round(at / MM, 1)}}
+
+
 def metrics(wc, evals: list[PathEval], planner: str, reasons: dict[str, str]) -> dict:
     """The contract's metrics.json keys for an untimed path (speed and cycle time stay null
-    until `seamgen check` times it)."""
+    until `seamgen check` times it; per seam the feasible constant speed of the path)."""
     cat = lambda f: np.concatenate([getattr(e, f) for e in evals])  # noqa: E731
     seams = [{"id": e.leg.id, "length_mm": round(e.leg.length / MM, 2), "ok": reasons.get(e.leg.id, "") == "",
-              "reason": reasons.get(e.leg.id, "")} for e in evals]
+              "reason": reasons.get(e.leg.id, ""), **feasible_speed(wc, e)} for e in evals]
     for leg in wc.legs:  # legs without a path at all
         if leg.id not in {e.leg.id for e in evals}:
             seams.append({"id": leg.id, "length_mm": round(leg.length / MM, 2), "ok": False, "reason": reasons.get(leg.id, "no path")})

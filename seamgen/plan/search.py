@@ -10,9 +10,12 @@ limit, and the nozzle rotation changes by at most one step."""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from seamgen.geometry.rotations import rot_z
+from seamgen.motion.timing import Limits
 from seamgen.plan.common import LegPlan
 from seamgen.units import DEG, MM
 
@@ -101,38 +104,85 @@ def _node_validity(wc, scene, Q):
     return code == 0, code
 
 
-def _dp(Q, valid, kidx, step_max, vel, home, n_circle: int = 0):
+def _dp(Q, valid, kidx, step_max, vel, home, n_circle: int = 0, smooth=None):
     """Least time-normalised joint motion through valid nodes. Returns path (M,) of node
     indices or (None, m_fail) with the first sample no path reaches. n_circle > 0: the
-    rotations close a full circle of that many steps (the last one neighbours the first)."""
-    M, C, _ = Q.shape
+    rotations close a full circle of that many steps (the last one neighbours the first).
+
+    smooth: optional `Smoothness`, adding weight · Σ_j (u_a² + u_j²) · dt² per transition,
+    u_a = |q''_j(s)| v² / a_j and u_j = |q'''_j(s)| v³ / j_j the joint's acceleration and
+    jerk use at the process speed v (dt = ds / v, like the velocity term (Δq / v_max)²).
+    q'' and q''' are finite differences of the transition with the one or two before it on
+    the best path into the predecessor node (the DP's state is one node, so this is the
+    usual greedy approximation of a second / third order cost)."""
+    M, C, n = Q.shape
     cost = np.full(C, np.inf)
     v0 = np.nonzero(valid[0])[0]
     cost[v0] = HOME_WEIGHT * np.sum(((Q[0, v0] - home) / vel) ** 2, axis=1)
     back = np.zeros((M, C), int)
     if not np.isfinite(cost).any():
         return None, 0
+    d1_in = np.full((C, n), np.nan)  # q'(s) of the last transition on the best path into each node
+    d2_in = np.full((C, n), np.nan)  # ... and its q''(s)
     for m in range(1, M):
         a = np.nonzero(np.isfinite(cost))[0]
         b = np.nonzero(valid[m])[0]
         new = np.full(C, np.inf)
+        n1, n2 = np.full((C, n), np.nan), np.full((C, n), np.nan)
         if a.size and b.size:
             d = Q[m, b][None, :, :] - Q[m - 1, a][:, None, :]  # (A, B, n)
             dk = np.abs(kidx[a][:, None] - kidx[b][None, :])
             if n_circle:
                 dk = np.minimum(dk, n_circle - dk)
-            feasible = np.all(np.abs(d) <= step_max, axis=-1) & (dk <= 1)
-            total = np.where(feasible, cost[a][:, None] + np.sum((d / vel) ** 2, axis=-1), np.inf)
+            ia, ib = np.nonzero(np.all(np.abs(d) <= step_max, axis=-1) & (dk <= 1))
+            dd = d[ia, ib]  # (P, n): the feasible transitions only
+            step = cost[a[ia]] + np.sum((dd / vel) ** 2, axis=-1)
+            if smooth is not None:
+                extra, q1, q2 = smooth.transition(m, dd, d1_in[a[ia]], d2_in[a[ia]])
+                step = step + extra
+            total = np.full((a.size, b.size), np.inf)
+            total[ia, ib] = step
             best = np.argmin(total, axis=0)
-            new[b] = total[best, np.arange(b.size)]
+            cols = np.arange(b.size)
+            new[b] = total[best, cols]
             back[m, b] = a[best]
-        cost = new
+            if smooth is not None and ia.size:
+                pair = np.zeros((a.size, b.size), int)
+                pair[ia, ib] = np.arange(ia.size)
+                k = pair[best, cols]
+                n1[b], n2[b] = q1[k], q2[k]  # unreachable nodes keep garbage: their cost is inf
+        cost, d1_in, d2_in = new, n1, n2
         if not np.isfinite(cost).any():
             return None, m
     path = [int(np.argmin(cost))]
     for m in range(M - 1, 0, -1):
         path.append(int(back[m, path[-1]]))
     return np.array(path[::-1]), None
+
+
+@dataclass(frozen=True)
+class Smoothness:
+    """The DP's smoothness cost (see `_dp`): sample arc lengths s (M,) m, process speed v
+    (M,) m/s, joint acceleration and jerk limits (n,) (the ones the program is timed with)
+    and the weight (planner.smoothness_weight)."""
+
+    s: np.ndarray
+    v: np.ndarray
+    acc: np.ndarray
+    jerk: np.ndarray
+    weight: float
+
+    def transition(self, m: int, d, d1_in, d2_in):
+        """Extra cost (P,) of the steps d (P, n) from sample m-1 to m after their
+        predecessors' incoming q'(s), q''(s) (P, n), and the steps' own q'(s), q''(s)
+        (P, n) to carry along (NaN where not defined yet: no term)."""
+        s, v = self.s, self.v
+        h = s[m] - s[m - 1]
+        q1 = d / h
+        q2 = (q1 - d1_in) / (0.5 * (s[m] - s[max(m - 2, 0)]))
+        q3 = (q2 - d2_in) / (0.5 * (s[m] - s[max(m - 3, 0)]) if m >= 3 else 1.0)
+        use = np.nan_to_num((q2 * v[m] ** 2 / self.acc) ** 2) + np.nan_to_num((q3 * v[m] ** 3 / self.jerk) ** 2)
+        return self.weight * np.sum(use, axis=-1) * (h / v[m]) ** 2, q1, q2
 
 
 _WHY = {1: "outside the joint limits", 2: "near the wrist singularity", 3: "colliding", 4: "below the clearance"}
@@ -172,6 +222,7 @@ def plan_search(wc, scene, max_rounds: int = 5) -> list[LegPlan]:
     Rz = np.zeros((len(angles), 4, 4))
     Rz[:, :3, :3] = rot_z(angles)
     Rz[:, 3, 3] = 1.0
+    limits = Limits.from_cell(chain.robot, wc.cell.motion)
     out = []
     for leg in wc.legs:
         targets = leg.frames[:, None] @ Rz[None]  # (M, K, 4, 4)
@@ -180,9 +231,13 @@ def plan_search(wc, scene, max_rounds: int = 5) -> list[LegPlan]:
         ds = np.diff(leg.s, prepend=0.0)
         dt = float(np.max(ds[1:] / leg.speed[1:])) if len(ds) > 1 else 0.0
         step_max = chain.robot.velocity * dt
+        smooth = None
+        if wc.cell.planner.smoothness_weight > 0:
+            smooth = Smoothness(np.asarray(leg.s, float), np.asarray(leg.speed, float), limits.acceleration,
+                                limits.jerk, wc.cell.planner.smoothness_weight)
         reason, path = "", None
         for _ in range(max_rounds):
-            path, m_fail = _dp(Q, valid, kidx, step_max, chain.robot.velocity, wc.home, n_circle)
+            path, m_fail = _dp(Q, valid, kidx, step_max, chain.robot.velocity, wc.home, n_circle, smooth)
             if path is None:
                 reason = _explain(code, m_fail, leg.s, bool(valid[m_fail].any()))
                 break

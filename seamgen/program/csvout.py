@@ -1,7 +1,10 @@
 """CSV export: the timed joint trajectory (joints.csv, one row per interpolation cycle), the
 Cartesian path in the base (body) frame with the kept program points marked (path.csv), the
 motion list itself (points.csv, one row per PTP/LIN target) and the frames its poses refer
-to (frames.csv: tool, base, robroot). '.' decimals, comma separated, one header row, fields
+to (frames.csv: tool, base, robroot) and, when the run doses, the dosing law (dosing.csv, one
+row: signal, output, mode, factor per mm/s, offset, lead, clamp) with points.csv's columns
+flow (on: the signal is switched on before the row's move, off: off before it) and
+flow_value (the signal at the row's programmed speed while it is on). '.' decimals, comma separated, one header row, fields
 quoted only when they hold a comma or a quote (csv module, QUOTE_MINIMAL).
 
 The module protocol (see image.py): lower(ml, name, traj) -> Doc, format(doc) -> {file: text},
@@ -18,10 +21,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from seamgen.bead.model import MODES
 from seamgen.errors import ProgramError
 from seamgen.motion.trajectory import Trajectory
 from seamgen.program.fmt import ang, frame_matrix, frame_values, num, pos
-from seamgen.program.image import GunSwitch, ProgramImage, Step
+from seamgen.program.image import FlowSwitch, GunSwitch, ProgramImage, Step
 from seamgen.program.motionlist import Lin, MotionList, Ptp
 from seamgen.units import from_deg, from_mm, from_ms, to_mm
 
@@ -29,7 +33,9 @@ POSE = ("x_mm", "y_mm", "z_mm", "a_deg", "b_deg", "c_deg")
 FRAMES = ("tool", "base", "robroot")
 FRAME_HEADER = ("frame", *POSE, "relative_to")
 RELATIVE_TO = {"tool": "flange", "base": "world", "robroot": "world"}
-KNOWN = ("joints.csv", "path.csv", "points.csv", "frames.csv")
+KNOWN = ("joints.csv", "path.csv", "points.csv", "frames.csv", "dosing.csv")
+DOSING_HEADER = ("signal", "output", "mode", "factor_per_mm_s", "offset", "lead_ms", "minimum", "maximum")
+FLOW_DIGITS = 4  # signal values (fractions of full scale)
 
 
 # -- the syntax tree -------------------------------------------------------------------------
@@ -71,8 +77,9 @@ def _frame_row(name: str, T) -> list[str]:
 def _points(ml: MotionList) -> Table:
     n = len(ml.home)
     head = ["seam", "move", "type", *POSE, "s", "t", *[f"a{i + 1}_deg" for i in range(n)],
-            "speed_mm_s", "vel_ptp_pct", "approx_mm", "gun", "gun_delay_ms", "t_s"]
+            "speed_mm_s", "vel_ptp_pct", "approx_mm", "gun", "gun_delay_ms", "t_s", "flow", "flow_value"]
     vel = num(ml.vel_ptp_pct, 1)
+    d = ml.dosing
 
     def row(seam, i, m, gun="", delay=""):
         if isinstance(m, Lin) or (isinstance(m, Ptp) and m.cartesian):
@@ -84,20 +91,48 @@ def _points(ml: MotionList) -> Table:
         lin = isinstance(m, Lin)
         return [seam, str(i), "LIN" if lin else "PTP", *cart, *[ang(v) for v in m.q],
                 num(to_mm(m.speed_m_s), 1) if lin else "", "" if lin else vel,
-                num(to_mm(m.approx_m), 3) if lin else "", gun, delay, num(m.t, 3)]
+                num(to_mm(m.approx_m), 3) if lin else "", gun, delay, num(m.t, 3), "", ""]
 
-    home = lambda i: ["", str(i), "PTP", *[""] * 8, *[ang(v) for v in ml.home], "", vel, "", "", "", ""]  # noqa: E731
-    rows = [home(0)]
+    home = lambda i: ["", str(i), "PTP", *[""] * 8, *[ang(v) for v in ml.home], "", vel, "", "", "", "", "", ""]  # noqa: E731
+    rows, off_next = [home(0)], False
     for sp in ml.seams:
         g = {e.move: e for e in sp.guns}
+        span = sp.flow if d is not None else None
         for i, m in enumerate(sp.moves):
             e = g.get(i)
             rows.append(row(sp.seam, i, m, "" if e is None else ("on" if e.on else "off"),
                             "" if e is None else num(e.delay_ms, 1)))
+            if off_next:
+                rows[-1][-2], off_next = "off", False
+            if span is not None and span[0] <= i <= span[1]:
+                if i == span[0]:
+                    if rows[-1][-2]:
+                        raise ValueError(f"seam {sp.seam}: the flow switches off and on before the same move")
+                    rows[-1][-2] = "on"
+                rows[-1][-1] = num(_signal(d, m.speed_m_s), FLOW_DIGITS)
+                off_next = i == span[1]
     for i, m in enumerate(ml.final):
         rows.append(row("", i, m))
+        if off_next:
+            rows[-1][-2], off_next = "off", False
     rows.append(home(len(ml.final)))
+    if off_next:
+        rows[-1][-2] = "off"
     return _table("points.csv", head, rows)
+
+
+def _signal(d, v: float) -> float:
+    """The signal the dosing writes at TCP speed v (m/s)."""
+    return float(d.command([v])[0])
+
+
+def _dosing(d) -> Table:
+    const = d.mode == "constant"
+    row = [d.signal, str(d.output), d.mode, num(0.0 if const else d.factor / 1000.0, 8),
+           num(_signal(d, d.nominal_speed_m_s) if const else d.offset, FLOW_DIGITS),
+           num(0.0 if const else d.lead_s * 1000.0, 1), num(0.0 if const else d.minimum, 3),
+           num(1.0 if const else d.maximum, 3)]
+    return _table("dosing.csv", DOSING_HEADER, [row])
 
 
 def lower(ml: MotionList, name: str = "SEAMGEN", traj: Trajectory | None = None) -> Doc:
@@ -105,6 +140,8 @@ def lower(ml: MotionList, name: str = "SEAMGEN", traj: Trajectory | None = None)
     (name: unused, the CSV files have fixed names)."""
     tables = [_table("frames.csv", FRAME_HEADER, [_frame_row(f, getattr(ml, f).T) for f in FRAMES]),
               _points(ml)]
+    if ml.dosing is not None and any(sp.flow is not None for sp in ml.seams):
+        tables.append(_dosing(ml.dosing))
     if traj is not None:
         tables += _trajectory_tables(ml, traj)
     return Doc(tuple(sorted(tables, key=lambda t: t.file)))
@@ -267,6 +304,41 @@ def _check_points(t: Table) -> None:
         if not gun and delay is not None:
             raise ProgramError("gun_delay_ms without gun on/off", r.where)
         r.f("t_s")
+        if "flow" in t.header:
+            r.choice("flow", ("", "on", "off"))
+            r.f("flow_value", nonneg=True)
+
+
+def _check_dosing(t: Table) -> None:
+    _need(t, DOSING_HEADER)
+    if len(t.rows) != 1:
+        raise ProgramError(f"dosing.csv has {len(t.rows)} rows; one row states the dosing", f"{t.file}:2")
+    r = _Row(t, 0)
+    if not r.s("signal"):
+        raise ProgramError("signal is empty (the analog output's name)", r.where)
+    if not r.s("output").isdigit() or int(r.s("output")) < 1:
+        raise ProgramError(f"output {r.s('output')!r}: the analog output's number (>= 1)", r.where)
+    r.choice("mode", MODES)
+    r.f("factor_per_mm_s", required=True, nonneg=True)
+    r.f("offset", required=True)
+    r.f("lead_ms", required=True, nonneg=True)
+    lo, hi = r.f("minimum", required=True), r.f("maximum", required=True)
+    if not 0 <= lo < hi <= 1:
+        raise ProgramError(f"the clamp minimum {r.s('minimum')} .. maximum {r.s('maximum')} must lie within 0 .. 1",
+                           r.where)
+
+
+def _flow(r: _Row, dosing: Table | None, step: int) -> FlowSwitch:
+    """The FlowSwitch of a points.csv row with flow on/off, the law from dosing.csv."""
+    if dosing is None:
+        raise ProgramError(f"flow {r.s('flow')} without dosing.csv (the signal and its law)", r.where)
+    d = _Row(dosing, 0)
+    file, line = r.where.rsplit(":", 1)
+    sig, out = d.s("signal"), int(d.s("output"))
+    if r.s("flow") == "off":
+        return FlowSwitch(file, int(line), False, step, sig, out)
+    return FlowSwitch(file, int(line), True, step, sig, out, d.s("mode"), d.f("factor_per_mm_s") * 1000.0,
+                      d.f("offset"), from_ms(d.f("lead_ms")), d.f("minimum"), d.f("maximum"))
 
 
 def _check_frames(t: Table) -> None:
@@ -303,6 +375,8 @@ def _check(t: Table) -> None:
         _check_points(t)
     elif t.file == "frames.csv":
         _check_frames(t)
+    elif t.file == "dosing.csv":
+        _check_dosing(t)
     elif t.file == "joints.csv":
         _check_samples(t, _joint_cols(t, "deg") + _joint_cols(t, "deg_s"), {"gun": ("0", "1")})
     elif t.file == "path.csv":
@@ -326,7 +400,8 @@ def parse(files: dict[str, str]) -> Doc:
 # -- image: Doc -> ProgramImage --------------------------------------------------------------
 def image(doc: Doc) -> ProgramImage:
     """points.csv as steps (LIN: the pose; PTP: the joints, or the pose + s/t when the
-    joints are empty), the gun switches of its gun/gun_delay_ms columns, tool/base/robroot
+    joints are empty), the gun switches of its gun/gun_delay_ms columns, the dosing switches of
+    its flow column (with dosing.csv's law: FlowSwitch at the row's step), tool/base/robroot
     from frames.csv. config_kind 'kuka' (the s/t columns are KUKA Status/Turn);
     meta['q'] holds the joint columns of every step (the checked solution) or None."""
     pts, frs = doc.get("points.csv"), doc.get("frames.csv")
@@ -335,6 +410,10 @@ def image(doc: Doc) -> ProgramImage:
             raise ProgramError("the CSV program needs points.csv and frames.csv", name)
     _check_points(pts)
     _check_frames(frs)
+    dosing = doc.get("dosing.csv")
+    if dosing is not None:
+        _check_dosing(dosing)
+    flows = []
     frames = {}
     for i in range(len(frs.rows)):
         r = _Row(frs, i)
@@ -361,5 +440,7 @@ def image(doc: Doc) -> ProgramImage:
         times.append(r.f("t_s"))
         if r.s("gun"):
             guns.append(GunSwitch(pts.file, line, r.s("gun") == "on", len(steps) - 1, from_ms(r.f("gun_delay_ms"))))
+        if "flow" in pts.header and r.s("flow"):
+            flows.append(_flow(r, dosing, len(steps) - 1))
     return ProgramImage("csv", frames["tool"], frames["base"], frames["robroot"], "kuka", tuple(steps), tuple(guns),
-                        {"q": qs, "t_s": times, "seam": [r[pts.col("seam")] for r in pts.rows]})
+                        tuple(flows), {"q": qs, "t_s": times, "seam": [r[pts.col("seam")] for r in pts.rows]})

@@ -74,7 +74,13 @@ class FlowSwitch:
     mode 'speed_proportional' (signal = factor x TCP speed in m/s + offset) or 'constant'
     (signal = offset); lead_s: how much earlier than the speed it follows the controller
     writes it (KRL DELAY = -lead, RAPID ScaleLag); minimum/maximum: the clamp; signal, output:
-    the analog output's name and number. An off switch carries only file, line, step, signal.
+    the analog output's name and number. An off switch carries only file, line, step, signal
+    (and output). A constant write (KRL `$ANOUT[n]=v`, RAPID `SetAO`, URScript
+    `set_standard_analog_out(n, v)`) is mode 'constant' with offset = v, factor 0, lead 0 and
+    the clamp 0 .. 1 (the output's range); writing 0 is an off switch.
+    step: the step the switch precedes in execution order (the program writes the signal on
+    just before the first LIN of a seam pass: step = that LIN; off after its last LIN:
+    step = the step after it, len(steps) if nothing follows).
     file/line: the statement that switches it."""
 
     file: str

@@ -1,6 +1,7 @@
 """The controller-neutral motion list of a checked run: PTP joint targets for the free
 moves, LIN Cartesian poses (reduced, with speed and approximation) while sealing, gun
-on/off events tied to path positions, and the tool and base frames the poses refer to.
+on/off events tied to path positions, the dosing signal (seamgen.bead.Dosing) and the moves of
+each pass it is on over, and the tool and base frames the poses refer to.
 
 Every post-processor (seamgen.program.krl, .rapid, .urscript, .csvout) formats this list;
 nothing here is controller syntax; configuration labels (KUKA S/T, ABB confdata) live in
@@ -13,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from seamgen.bead.model import Dosing
 from seamgen.errors import RunFolderError
 from seamgen.geometry.rotations import invert
 from seamgen.motion.timing import Limits
@@ -88,6 +90,9 @@ class SeamProgram:
     max_ang_rad: float
     seal_length_m: float = 0.0  # the gun-on part of the pass
     seal_dense_points: int = 0
+    # the dosing signal is on from the start of moves[a] to the end of moves[b] (the pass's
+    # approach LIN .. its retreat LIN, as the check's flow_spans); None: not switched here
+    flow: tuple[int, int] | None = None
 
     @property
     def lins(self) -> list[Lin]:
@@ -110,6 +115,7 @@ class MotionList:
     configs: object  # configuration labels of the robot's joint solutions (program.config.Configurations)
     joint_speed_max: float | None = None  # rad/s, the slowest axis' velocity limit (unscaled); None: unknown
     joint_acc_max: float | None = None  # rad/s^2, likewise
+    dosing: Dosing | None = None  # the flow signal the program writes (seamgen.bead.Dosing); None: none
 
     def status_turn(self, q) -> tuple[int, int]:
         """KUKA S and T of the joint solution q (see program.config.kuka_status_turn)."""
@@ -261,9 +267,11 @@ def build_motion_list(run: str | Path, tol_pos_mm: float = TOL_POS_MM, tol_ang_d
         p = pose_b[idx, :3, 3]
         step = np.linalg.norm(np.diff(p, axis=0), axis=1)
         seal = np.asarray(traj.leg_roles, dtype=str)[traj.leg[idx]] == "seal"
+        roles = {traj.leg_roles[lg] for lg in legs}
+        flow = (first_lin, len(moves) - 1) if {"approach", "retreat"} <= roles and len(moves) > first_lin else None
         seams.append(SeamProgram(seam, tuple(moves), tuple(sorted(guns, key=lambda g: g.t)),
                                  float(step.sum()), len(idx), red.max_pos_m, red.max_ang_rad,
-                                 float(step[seal[1:]].sum()), int(seal.sum())))
+                                 float(step[seal[1:]].sum()), int(seal.sum()), flow))
     final = tuple(ptp_moves(pending_ptp, None, "home"))
     ml = MotionList(
         robot=str(wc.cell.robot) if not hasattr(wc.cell.robot, "name") else wc.cell.robot.name,
@@ -272,5 +280,6 @@ def build_motion_list(run: str | Path, tol_pos_mm: float = TOL_POS_MM, tol_ang_d
         robroot=Frame("robroot", chain.base.copy(), "world"), seams=tuple(seams), final=final,
         vel_ptp_pct=vel_pct, tol_pos_m=tol_p, tol_ang_rad=tol_a, configs=Configurations(chain),
         joint_speed_max=float(lim.velocity.min()) / scale, joint_acc_max=float(lim.acceleration.min()) / scale,
+        dosing=Dosing.from_process(wc.cell.process),
     )
     return ml, traj, wc

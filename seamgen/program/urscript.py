@@ -24,6 +24,7 @@ from seamgen.errors import ProgramError, SeamgenError
 from seamgen.program.fmt import num, sanitize_name
 from seamgen.program.grammar import LineGrammar
 from seamgen.program.image import GunSwitch, ProgramImage, Step
+from seamgen.program import urdosing
 from seamgen.program.motionlist import Lin, MotionList, Ptp
 from seamgen.units import from_ms, to_deg, to_mm
 
@@ -49,9 +50,10 @@ MOTIONS = ("movej", "movel")
 class Line:
     """One line of the program, numbers as written (strings).
 
-    kind: blank | comment | def | end | call | movej | movel | set_tcp | dout.
+    kind: blank | comment | def | end | call | movej | movel | set_tcp | dout, and the dosing
+      lines of seamgen.program.urdosing (thread .. sync, run, kill, aout).
     args: def/call (name,); movej (q1..q6, a, v, r); movel (x, y, z, rx, ry, rz, a, v, r);
-      set_tcp (x, y, z, rx, ry, rz); dout (n, 'True'|'False').
+      set_tcp (x, y, z, rx, ry, rz); dout (n, 'True'|'False'); dosing: urdosing.stmt.
     comment: the comment ('#...' as written, without the separating blanks) or None."""
 
     kind: str
@@ -145,6 +147,10 @@ def lower(ml: MotionList, name: str = "SEAMGEN", gun_output: int = GUN_OUTPUT) -
         C("  the delay in its comment is the checked timing, informational: the controller does not wait"),
         Line("set_tcp", pose_args(ml.tool.T)),
     ]
+    dosing = ml.dosing if any(sp.flow is not None for sp in ml.seams) else None
+    if dosing is not None:
+        L += [Line(k, a, c) for k, a, c in urdosing.thread_lines(dosing)]
+        flow_on, flow_off = ([Line(k, a, c) for k, a, c in part] for part in urdosing.pass_lines(dosing))
 
     def movej(m_q, approx: bool, comment: str) -> Line:
         return Line("movej", (*_joint_args(m_q), ja, jv, num(PTP_BLEND if approx else 0.0, POS_DIGITS)), comment)
@@ -158,6 +164,8 @@ def lower(ml: MotionList, name: str = "SEAMGEN", gun_output: int = GUN_OUTPUT) -
             guns.setdefault(g.move, []).append(g)
         radii = _blend_radii(ml, sp.moves)
         for i, m in enumerate(sp.moves):
+            if dosing is not None and sp.flow is not None and i == sp.flow[0]:
+                L += flow_on
             for g in guns.get(i, []):
                 L.append(Line("dout", (str(gun_output), "True" if g.on else "False"),
                               f"# gun {'on' if g.on else 'off'}, delay {num(g.delay_ms, 1)} ms, t {num(g.t, 3)} s"))
@@ -166,6 +174,8 @@ def lower(ml: MotionList, name: str = "SEAMGEN", gun_output: int = GUN_OUTPUT) -
                 continue
             L.append(Line("movel", (*pose_args(rb_T_body @ m.pose), la, num(m.speed_m_s, SPEED_DIGITS),
                                     num(radii[i], POS_DIGITS)), f"# {m.role}, t {num(m.t, 3)} s"))
+            if dosing is not None and sp.flow is not None and i == sp.flow[1]:
+                L += flow_off
     for m in ml.final:
         L.append(movej(m.q, m.approx, f"# {m.comment or m.name}, t {num(m.t, 3)} s"))
     L.append(movej(ml.home, False, "# home"))
@@ -184,29 +194,33 @@ def _stmt(ln: Line) -> str:
         return f"set_tcp(p[{', '.join(a)}])"
     if ln.kind == "dout":
         return f"set_standard_digital_out({a[0]}, {a[1]})"
+    text = urdosing.stmt(ln.kind, a)
+    if text is not None:
+        return text
     raise ValueError(f"not a statement: {ln.kind}")
 
 
 def format(doc: Doc) -> dict[str, str]:  # noqa: A001 (the module protocol's name)
     """{file name: text}: the canonical layout (body indented by two blanks, a trailing
     comment two blanks after its statement)."""
-    out, inside = [], False
+    out, depth = [], 0
     for ln in doc.lines:
         tail = f"  {ln.comment}" if ln.comment is not None else ""
         if ln.kind == "def":
             out.append(f"def {ln.args[0]}():{tail}")
-            inside = True
         elif ln.kind == "end":
-            out.append(f"end{tail}")
-            inside = False
+            depth = max(depth - 1, 0)
+            out.append("  " * depth + f"end{tail}")
         elif ln.kind == "call":
             out.append(f"{ln.args[0]}(){tail}")
         elif ln.kind == "blank":
             out.append("")
         elif ln.kind == "comment":
-            out.append(("  " if inside else "") + ln.comment)
+            out.append("  " * depth + ln.comment)
         else:
-            out.append("  " + _stmt(ln) + tail)
+            out.append("  " * depth + _stmt(ln) + tail)
+        if ln.kind in urdosing.OPENS:
+            depth += 1
     return {doc.file: "\n".join(out) + "\n"}
 
 
@@ -217,7 +231,7 @@ def render(ml: MotionList, name: str = "SEAMGEN", traj=None, gun_output: int = G
 
 # -- parse: text -> Doc ----------------------------------------------------------------------
 GRAMMAR = r"""
-start: outer* def_line inner* end_line outer* (call_line outer*)?
+start: outer* def_line (inner | thread_block)* end_line outer* (call_line outer*)?
 
 outer: COMMENT? _NL
 inner: stmt? COMMENT? _NL
@@ -225,7 +239,7 @@ def_line: "def" NAME "(" ")" ":" COMMENT? _NL
 end_line: "end" COMMENT? _NL
 call_line: NAME "(" ")" COMMENT? _NL
 
-?stmt: movej | movel | set_tcp | dout
+?stmt: movej | movel | set_tcp | dout | run | kill | aout
 movej: "movej" "(" "[" NUMBER ("," NUMBER)* "]" "," "a" "=" NUMBER "," "v" "=" NUMBER "," "r" "=" NUMBER ")"
 movel: "movel" "(" pose "," "a" "=" NUMBER "," "v" "=" NUMBER "," "r" "=" NUMBER ")"
 set_tcp: "set_tcp" "(" pose ")"
@@ -239,7 +253,7 @@ INT: /\d+/
 COMMENT: /#[^\r\n]*/
 _NL: /\r?\n/
 %ignore /[ \t]+/
-"""
+""" + urdosing.GRAMMAR
 
 _FRIENDLY = {"NAME": "a name", "NUMBER": "a number", "INT": "an output number", "BOOL": "True or False",
              "COMMENT": "a comment", "_NL": "end of line", "$END": "end of file"}
@@ -253,6 +267,9 @@ def _line_of(tree) -> Line:
     kind = tree.data
     toks = [c for c in tree.children if isinstance(c, Token)]
     comment = next((str(t) for t in toks if t.type == "COMMENT"), None)
+    if kind in urdosing.RULES or kind == "iflt_line":
+        vals = [str(t) for t in toks if t.type in ("NAME", "NUMBER", "INT")]
+        return Line(urdosing.line_kind(kind, [str(t) for t in toks]), tuple(vals), comment)
     if kind in ("outer", "inner"):
         stmts = [c for c in tree.children if not isinstance(c, Token)]
         if stmts:
@@ -273,7 +290,25 @@ def _check(doc: Doc) -> None:
     where = lambda i: f"{f}:{i + 1}"  # noqa: E731
     name = doc.name
     tcp, robroot, pending_out = None, None, None
+    threads: dict = {}
+    skip = -1
     for i, ln in enumerate(doc.lines):
+        if i <= skip:
+            continue
+        if ln.kind == "thread":
+            t = urdosing.check_thread(doc.lines, i, where)
+            threads[t["name"]] = t
+            skip = t["end"]
+            continue
+        if ln.kind == "run" and ln.args[1] not in threads:
+            raise ProgramError(f"run {ln.args[1]}(): no thread {ln.args[1]} is defined before", where(i))
+        if ln.kind == "kill":
+            nxt = doc.lines[i + 1] if i + 1 < len(doc.lines) else None
+            if nxt is None or nxt.kind != "aout" or float(nxt.args[1]) != 0:
+                raise ProgramError(f"kill {ln.args[0]} leaves the analog output at its last value: "
+                                   "set_standard_analog_out(n, 0) must follow", where(i))
+        if ln.kind == "aout":
+            urdosing.check_aout(ln, where(i))
         if ln.kind == "call" and ln.args[0] != name:
             raise ProgramError(f"the file calls {ln.args[0]}() but defines {name}()", where(i))
         if ln.kind == "comment" and ROBROOT_RE.match(ln.comment):
@@ -338,7 +373,8 @@ def parse(files: dict[str, str]) -> Doc:
     file = scripts[0]
     text = files[file]
     tree = PARSER.parse(text, file)
-    doc = Doc(file, tuple(_line_of(t) for t in tree.children))
+    rows = [c for t in tree.children for c in (t.children if t.data == "thread_block" else [t])]
+    doc = Doc(file, tuple(_line_of(t) for t in rows))
     _check(doc)
     return doc
 
@@ -357,14 +393,27 @@ def image(doc: Doc) -> ProgramImage:
     """The program's motion: tool from set_tcp, base = robroot = the '# robroot = p[..]'
     comment (poses are in the robot base frame), movej -> ptp steps with joint_speed,
     movel -> lin steps, every set_standard_digital_out -> a GunSwitch at the start of the
-    next motion with delay_s from its comment ('delay X ms', informational)."""
+    next motion with delay_s from its comment ('delay X ms', informational); run / kill of the
+    flow thread and a constant set_standard_analog_out -> FlowSwitch at the next motion
+    (seamgen.program.urdosing; lead 0: the thread follows the measured speed)."""
     f = doc.file
     steps, guns, pending, comments, acc = [], [], [], [], []
+    flows, threads, handles, skip = [], {}, {}, -1
     tool = robroot = None
     for i, ln in enumerate(doc.lines):
         line = i + 1
         if ln.comment is not None:
             comments.append((line, ln.comment))
+        if i <= skip:
+            continue
+        if ln.kind == "thread":
+            t = urdosing.check_thread(doc.lines, i, lambda k: f"{f}:{k + 1}")
+            threads[t["name"]], skip = t, t["end"]
+            continue
+        if ln.kind in ("run", "kill", "aout"):
+            if not (ln.kind == "aout" and i > 0 and doc.lines[i - 1].kind == "kill"):  # the zeroing after a kill
+                flows.append(urdosing.flow_switch(ln, f, line, len(steps), threads, handles))
+            continue
         if ln.kind == "comment" and ROBROOT_RE.match(ln.comment) and robroot is None:
             robroot = pose_matrix(ROBROOT_RE.match(ln.comment).group(1).split(","))
         elif ln.kind == "set_tcp" and tool is None:
@@ -392,6 +441,6 @@ def image(doc: Doc) -> ProgramImage:
             pending = []
     if tool is None:  # a program without motion: no set_tcp needed
         tool = np.eye(4)
-    return ProgramImage("urscript", tool, robroot, robroot.copy(), None, tuple(steps), tuple(guns),
+    return ProgramImage("urscript", tool, robroot, robroot.copy(), None, tuple(steps), tuple(guns), tuple(flows),
                         {"name": doc.name, "comments": comments, "acceleration": acc,
                          "gun_delay": "informational: the controller switches at the start of the next move"})

@@ -26,10 +26,11 @@ from seamgen.geometry.rotations import axis_angle_matrix, rotation_log
 from seamgen.rl.config import EnvConfig
 from seamgen.rl.env import GROUPS, OBS_CLIP, POS_OBS_SCALE, REST_LINKS, ROT_OBS_SCALE, arm_clearance, limit_spin, \
     make_batch_clearance, spin_range
-from seamgen.rl.rewards import clearance_penalty, saturating
+from seamgen.motion.timing import Limits
+from seamgen.rl.rewards import accel_use, clearance_penalty, joint_accel_term, saturating
 from seamgen.units import DEG, MM
 
-TERMS = ("alive", "distance", "axis", "clearance", "action_rate", "terminal")
+TERMS = ("alive", "distance", "axis", "clearance", "action_rate", "joint_accel", "terminal")
 
 
 def _norm(v: np.ndarray) -> np.ndarray:
@@ -170,6 +171,7 @@ class BatchSeamEnv(VecEnv):
         self.ref_speed = float(np.mean([leg.speed.mean() for leg in wc.legs]))
         self.look = np.asarray(config.lookahead_mm, float) * MM
         self.look_scale = float(max(self.look.max(), 1e-3)) if len(self.look) else 1.0
+        self.accel = Limits.from_cell(wc.robot, wc.cell.motion).acceleration
         self.start_q = np.array([st.q for st in starts])
         self.start_spin = np.array([st.spin for st in starts])
         n_obs = 9 + 3 + 3 * len(self.look) + 4 + chain.n + 1 + 6 + 4 * self.n_groups
@@ -185,6 +187,8 @@ class BatchSeamEnv(VecEnv):
         self.spin = np.zeros(N)
         self.tilt = np.zeros((N, 2))
         self.prev_action = np.zeros((N, 6))
+        self.prev_dqds = np.zeros((N, n))  # q'(s) of the last step
+        self.prev_ds = np.full(N, np.nan)  # its arc length; NaN before an episode's first step
         self.actions = np.zeros((N, 6))
         self._Rd = np.tile(np.eye(3), (N, 1, 1))
         self._set_q(np.arange(N), np.repeat(self.start_q[:1], N, axis=0))
@@ -240,6 +244,7 @@ class BatchSeamEnv(VecEnv):
         self.spin[idx] = self._limit_spin(self.start_spin[self.leg[idx]])
         self.tilt[idx] = 0.0
         self.prev_action[idx] = 0.0
+        self.prev_ds[idx] = np.nan
         self.steps[idx] = 0
         self._set_q(idx, q)
         self._reference(idx, self.s[idx])
@@ -268,7 +273,8 @@ class BatchSeamEnv(VecEnv):
         N = self.num_envs
         everyone = np.arange(N)
         s_next = tr.S[self.leg, self.steps + 1]
-        dt = (s_next - self.s) / self._v  # the target moves one seam sample per step
+        speed = self._v.copy()
+        dt = (s_next - self.s) / speed  # the target moves one seam sample per step
         p0, Ra = self._p, self._Rd
         self._reference(everyone, s_next)
         p1, R1 = self._p, self._R
@@ -300,6 +306,12 @@ class BatchSeamEnv(VecEnv):
         q = self.q + dq * dt[:, None]
         at_limit = np.any(q < ch.lower, axis=1) | np.any(q > ch.upper, axis=1)
         q = np.clip(q, ch.lower, ch.upper)
+        ds = s_next - self.s
+        dqds = (q - self.q) / ds[:, None]
+        first = np.isnan(self.prev_ds)
+        use = accel_use(self.prev_dqds, dqds, 0.5 * (ds + np.where(first, ds, self.prev_ds)), speed, self.accel)
+        accel_term = np.where(first, 0.0, joint_accel_term(use, self.cfg.weights.joint_accel))
+        self.prev_dqds, self.prev_ds = dqds, ds
         self.s = s_next
         self._set_q(everyone, q)
         self.steps = self.steps + 1
@@ -311,7 +323,7 @@ class BatchSeamEnv(VecEnv):
         collision = np.any(d <= 0.0, axis=1)
         drift = (distance > self.cfg.drift_mm * MM) | (axis_err > self.cfg.axis_drift_deg * DEG)
         failed = collision | at_limit | drift
-        terms = self._terms(distance, axis_err, d, a, failed)
+        terms = self._terms(distance, axis_err, d, a, failed, accel_term)
         reward = np.zeros(N)
         for t in TERMS:
             reward = reward + terms[t]
@@ -336,7 +348,9 @@ class BatchSeamEnv(VecEnv):
             obs[idx] = self._observe(idx)
         return obs, reward.astype(np.float32), ended, infos
 
-    def _terms(self, distance, axis_err, d, a, failed) -> dict[str, np.ndarray]:
+    def _terms(self, distance, axis_err, d, a, failed, joint_accel) -> dict[str, np.ndarray]:
+        """The reward terms of every env (joint_accel: the term, computed in step_wait from
+        the state before the step)."""
         w = self.cfg.weights
         pen = np.where(self.penalised, d, np.inf)
         return {
@@ -345,6 +359,7 @@ class BatchSeamEnv(VecEnv):
             "axis": -w.axis * saturating(axis_err / DEG, w.axis_knee_deg),
             "clearance": -w.clearance * np.sum(clearance_penalty(pen, self.margin), axis=1),
             "action_rate": -w.action_rate * np.sum(np.square(a - self.prev_action), axis=1),
+            "joint_accel": joint_accel,
             "terminal": np.where(failed, float(w.terminal), 0.0),
         }
 

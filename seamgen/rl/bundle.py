@@ -49,12 +49,20 @@ def robot_hash(urdf: str) -> str:
     return hashlib.sha256(_FILENAME.sub(_file_ref, urdf).encode()).hexdigest()
 
 
+# cell settings that do not change what the policy sees or is rewarded for: how the bead is
+# dosed and judged (seamgen.bead) and the search planner's own cost weight
+NOT_THE_TASK = {"process": {"dosing", "dosing_lag_ms", "min_speed_pct", "bead_tolerance_pct", "flow_signal"},
+                "planner": {"smoothness_weight"}}
+
+
 def input_hashes(wc) -> dict[str, str]:
     """What a policy depends on: the body mesh and seam files (content hashes), the robot
     model (its resolved URDF, mesh paths replaced by mesh content hashes: `robot_hash`), and
-    the cell settings that shape the task (placement, tool, process, planner limits, home)."""
+    the cell settings that shape the task (placement, tool, process, planner limits, home;
+    not NOT_THE_TASK)."""
     cell = wc.cell
-    settings = cell.model_dump(mode="json", include={"base", "tool", "process", "planner", "home_deg"})
+    settings = cell.model_dump(mode="json", include={"base", "tool", "process", "planner", "home_deg"},
+                               exclude=NOT_THE_TASK)
     settings["body"] = cell.body.model_dump(mode="json", include={"units", "xyz_mm", "rpy_deg"})
     return {
         "body": str(cell.body.sha256),

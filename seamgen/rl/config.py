@@ -16,7 +16,8 @@ class _Frozen(BaseModel):
 
 
 class RewardWeights(_Frozen):
-    """r = alive - distance·sat(d[mm]) - axis·sat(e[deg]) - clearance·Σ pen² - action_rate·Σ Δa²,
+    """r = alive - distance·sat(d[mm]) - axis·sat(e[deg]) - clearance·Σ pen² - action_rate·Σ Δa²
+    - joint_accel·Σ use²,
     plus `terminal` once on collision, joint limit or drift; sat(x) = x / (1 + x/knee)."""
 
     alive: float = 1.0  # per step: staying on the seam must beat ending the episode early
@@ -26,6 +27,9 @@ class RewardWeights(_Frozen):
     axis_knee_deg: float = 2.0  # ... saturating like the distance (≤ 1 per step)
     clearance: float = 2.0  # per squared relative intrusion into the clearance margin, per part group
     action_rate: float = 0.05  # per Σ(Δaction²): smooth joint motion, no chatter
+    # per Σ_j (joint acceleration use at the process speed)² between steps (rewards.accel_use:
+    # |q''(s)| v² / a_j): a path the joints can run faster; 0.01 costs 0.16 a step at use 2 (4x the limit)
+    joint_accel: float = 0.01
     terminal: float = -50.0  # once, on collision / joint limit / drift (≫ the 10-step value of alive at γ 0.9)
     clearance_buffer_mm: float = 5.0  # penalty starts this far outside the cell's clearance_mm
 

@@ -36,7 +36,8 @@ import numpy as np
 from seamgen.geometry.rotations import axis_angle_matrix, rotation_log
 from seamgen.geometry.seam import SeamLeg
 from seamgen.rl.config import EnvConfig
-from seamgen.rl.rewards import step_reward
+from seamgen.motion.timing import Limits
+from seamgen.rl.rewards import accel_use, step_reward
 from seamgen.units import DEG, MM
 
 # part groups of the clearance features: (tool parts or chain link indices, penalised by the
@@ -249,6 +250,7 @@ class SeamEnv(gym.Env):
         self.action_space = gym.spaces.Box(-1.0, 1.0, (6,), np.float32)
         n_obs = 9 + 3 + 3 * len(self.look) + 4 + self.chain.n + 1 + 6 + 4 * self.n_groups
         self.observation_space = gym.spaces.Box(-OBS_CLIP, OBS_CLIP, (n_obs,), np.float32)
+        self.accel = Limits.from_cell(wc.robot, wc.cell.motion).acceleration  # the limits check times with
         self.leg_index = 0
         self._reset_state(0, noise=False)
 
@@ -304,6 +306,7 @@ class SeamEnv(gym.Env):
         self.spin = float(limit_spin(st.spin, self.spin_lo, self.spin_hi))
         self.tilt = np.zeros(2)
         self.prev_action = np.zeros(6)
+        self.prev_dqds, self.prev_ds = None, 0.0  # q'(s) and arc length of the last step
         self.steps = 0
         self._set_q(q)
         self.history_s = [0.0]
@@ -323,7 +326,8 @@ class SeamEnv(gym.Env):
         sc, tr = self.cfg.scales, self.track
         # the target moves one seam sample per step: dt = sample spacing / process speed
         s_next = float(tr.s[self.steps + 1])
-        dt = (s_next - self.s) / tr.speed(self.s)
+        speed = tr.speed(self.s)
+        dt = (s_next - self.s) / speed
         p0, R0 = tr.pose(self.s)
         p1, R1 = tr.pose(s_next)
         kind = self.cfg.action
@@ -356,6 +360,11 @@ class SeamEnv(gym.Env):
         q = self.q + dq * dt
         at_limit = bool(np.any(q < self.chain.lower) or np.any(q > self.chain.upper))
         q = np.clip(q, self.chain.lower, self.chain.upper)
+        ds = s_next - self.s
+        dqds = (q - self.q) / ds
+        use = None if self.prev_dqds is None else accel_use(self.prev_dqds, dqds, 0.5 * (ds + self.prev_ds), speed,
+                                                            self.accel)
+        self.prev_dqds, self.prev_ds = dqds, ds
         self.s = s_next
         self._set_q(q)
         self.steps += 1
@@ -370,7 +379,7 @@ class SeamEnv(gym.Env):
         failed = collision or at_limit or drift
         pen = np.where(self.penalised, d, np.inf)
         reward, terms = step_reward(self.cfg.weights, distance, axis_err, pen[np.isfinite(pen)], self.margin,
-                                    a, self.prev_action, failed)
+                                    a, self.prev_action, failed, use)
         self.prev_action = a
         done = self.steps >= len(tr.s) - 1
         reason = "collision" if collision else "joint limit" if at_limit else "drift" if drift else ""

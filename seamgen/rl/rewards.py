@@ -46,15 +46,35 @@ def action_rate_term(action: np.ndarray, prev_action: np.ndarray, weight: float)
     return -weight * float(np.sum(np.square(np.asarray(action) - np.asarray(prev_action))))
 
 
+def accel_use(dqds_prev, dqds, ds_mid, speed, accel):
+    """Acceleration use of the joint path at the process speed, per joint: |q''(s)| v² / a
+    with q''(s) = (q'(s) of this step - q'(s) of the last step) / ds_mid, q'(s) = Δq / Δs
+    (rad/m), ds_mid the mean of the two steps' arc lengths (m), v (m/s), a the joint
+    acceleration limits (rad/s²). At 1 the joint needs its whole acceleration at the process
+    speed; the highest constant speed the path allows is v / sqrt(max use). Arrays (..., n)
+    with ds_mid, speed (...,)."""
+    ds_mid, speed = np.asarray(ds_mid, float), np.asarray(speed, float)
+    q2 = (np.asarray(dqds, float) - np.asarray(dqds_prev, float)) / ds_mid[..., None]
+    return np.abs(q2) * (speed * speed)[..., None] / np.asarray(accel, float)
+
+
+def joint_accel_term(use, weight: float):
+    """-μ · Σ_j use_j² (see `accel_use`) over the last axis."""
+    return -weight * np.sum(np.square(use), axis=-1)
+
+
 def step_reward(weights, distance_m: float, axis_error_rad: float, clearance_m: np.ndarray, margin_m: float,
-                action: np.ndarray, prev_action: np.ndarray, failed: bool) -> tuple[float, dict[str, float]]:
-    """Total reward and its terms for one step. `weights`: a RewardWeights."""
+                action: np.ndarray, prev_action: np.ndarray, failed: bool,
+                joint_accel_use: np.ndarray | None = None) -> tuple[float, dict[str, float]]:
+    """Total reward and its terms for one step. `weights`: a RewardWeights;
+    joint_accel_use: `accel_use` of the step (None on an episode's first step: no term)."""
     terms = {
         "alive": 0.0 if failed else float(weights.alive),
         "distance": distance_term(distance_m, weights.distance, weights.distance_knee_mm),
         "axis": axis_term(axis_error_rad, weights.axis, weights.axis_knee_deg),
         "clearance": clearance_term(clearance_m, margin_m, weights.clearance),
         "action_rate": action_rate_term(action, prev_action, weights.action_rate),
+        "joint_accel": 0.0 if joint_accel_use is None else float(joint_accel_term(joint_accel_use, weights.joint_accel)),
         "terminal": float(weights.terminal) if failed else 0.0,
     }
     return float(sum(terms.values())), terms

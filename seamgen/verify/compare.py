@@ -9,11 +9,13 @@
   gun-on program sample to the checked gun-on TCP polyline, `beads`,
   `nearest_on_polylines`), axis (angle between the nozzle axes there), coverage (every
   checked gun-on sample near the program's gun-on path), sealing speed (TCP speed while
-  the gun is on, `tcp_speed`, vs the process speed).
+  the gun is on, `tcp_speed`, vs the process speed), the bead (seamgen.verify.bead: the
+  flow signal the program writes, the cell's dosing unit, vs the cell's nominal bead).
 * Frames: the program's tool and robot base against the cell's (`frame_violations`).
 
-The gates are seamgen.gates.VERIFY, with the tracking tolerances of a program against its
-checked path (Tolerances.against_path)."""
+The gates are seamgen.gates.VERIFY (`bead` in the place of `speed` with speed-proportional
+dosing, gates.for_dosing), with the tracking tolerances of a program against its checked
+path (Tolerances.against_path)."""
 
 from __future__ import annotations
 
@@ -21,11 +23,12 @@ import dataclasses
 
 import numpy as np
 
-from seamgen.gates import VERIFY, Tolerances, gates
+from seamgen.gates import VERIFY, Tolerances, for_dosing, gates
 from seamgen.geometry.rotations import angle_between, rotation_log
 from seamgen.motion.trajectory import Trajectory
 from seamgen.program.image import ProgramImage, Step
 from seamgen.units import DEG, MM
+from seamgen.verify.bead import bead_violations
 from seamgen.verify.controller import Interpretation
 from seamgen.verify.read import frame_line
 from seamgen.verify.violation import Violation, in_printing_order
@@ -248,9 +251,15 @@ def compare(image: ProgramImage, wc, reference: Trajectory, interp: Interpretati
     # sealing speed while the gun is on
     v = tcp_speed(traj, interp.arc_factor)
     dev = np.where(g, np.abs(v - vref) / vref * 100.0, 0.0)
-    add_spans("speed", g & (dev > mot.speed_tolerance_pct), dev, dev, mot.speed_tolerance_pct, "%",
-          lambda k: f"sealing speed {v[k] / MM:.1f} mm/s, process {vref[k] / MM:g} mm/s"
-          + (" (gun open during a PTP)" if step_at(k).kind == "ptp" else ""))
+    proportional = proc.dosing == "speed_proportional"
+    if not proportional:  # constant dosing: the bead is right only at the process speed
+        add_spans("speed", g & (dev > mot.speed_tolerance_pct), dev, dev, mot.speed_tolerance_pct, "%",
+                  lambda k: f"sealing speed {v[k] / MM:.1f} mm/s, process {vref[k] / MM:g} mm/s"
+                  + (" (gun open during a PTP)" if step_at(k).kind == "ptp" else ""))
+    # the bead from the flow signal the program writes
+    ref_t = interp.step_ref if interp.step_ref is not None else interp.step_start
+    bead = bead_violations(image, wc, traj, ref_t, v, vref, report=proportional)
+    viol += bead["violations"]
     finite_cov = cov_d[np.isfinite(cov_d)]
     metrics = {
         "tracking_error_mm": tr_stats,
@@ -260,6 +269,10 @@ def compare(image: ProgramImage, wc, reference: Trajectory, interp: Interpretati
                                     else None)},
         "speed_deviation_pct": ({"mean": round(float(dev[gi].mean()), 4), "max": round(float(dev[gi].max()), 4)}
                                 if len(gi) else None),
+        "bead_deviation_pct": bead["deviation"],
+        "min_speed_pct": bead["min_speed_pct"],
+        "flow": bead["flow"],
+        "speed_runs": [r.to_dict() for r in interp.runs],
         "min_clearance_mm": v_c["min_clearance_mm"],
         "min_clearance_link": v_c["min_clearance_link"],
         "min_nozzle_clearance_mm": v_c["min_nozzle_clearance_mm"],
@@ -279,12 +292,13 @@ def compare(image: ProgramImage, wc, reference: Trajectory, interp: Interpretati
         "collision_check": v_c["collision_check"],
         "limits": {"tracking_mean_mm": tol_mean, "tracking_max_mm": tol_max, "coverage_mm": tol_max,
                    "axis_deg": proc.axis_tolerance_deg, "speed_pct": mot.speed_tolerance_pct,
+                   "bead_pct": proc.bead_tolerance_pct, "min_speed_pct": proc.min_speed_pct,
                    "clearance_mm": proc.clearance_mm, "velocity_deg_s": np.round(limits.velocity / DEG, 3).tolist()},
     }
     interp_kinds = {x.kind for x in interp.violations}
-    passed = gates({**metrics, "velocity_use": vel_use}, tol, VERIFY,  # the gate reads the unrounded use
+    passed = gates({**metrics, "velocity_use": vel_use}, tol, for_dosing(VERIFY, proc.dosing),  # the unrounded use
                    frames=frames_ok,
                    reachable=not ({"unreachable", "configuration", "configuration flip"} & interp_kinds),
                    coverage=len(R) > 0 and not cov_bad.any(),
-                   speed="speed" not in interp_kinds)
+                   speed="speed" not in interp_kinds, bead="speed" not in interp_kinds)
     return metrics, passed, in_printing_order(viol)

@@ -59,6 +59,9 @@ class Interpretation:
     # (K,) path length / chord of the commanded path over the interval ending at each sample
     # (1 on lines and PTPs, > 1 across a blend's curve): chord speeds x this = path speeds
     arc_factor: np.ndarray | None = None
+    # the runs of LIN samples and whether the axes held the programmed speed (seamgen.verify.slowdown)
+    runs: tuple = ()
+    step_ref: np.ndarray | None = None  # (S,) s, gun reference of each step (its start, or where it passes a blended start point)
 
 
 # -- kinematics helpers -------------------------------------------------------------------
@@ -169,7 +172,8 @@ def interpret(image: ProgramImage, wc) -> Interpretation:
     s0 = steps[0]
     q_cur = np.array(s0.q, float) if s0.q is not None else np.asarray(wc.home, float).copy()
     T_list, Q, QD, QDD = [0.0], [q_cur.copy()], [np.zeros(chain.n)], [np.zeros(chain.n)]
-    LEG, EXACT, ARC = [0], [True], [1.0]  # EXACT: qd, qdd known analytically (PTP); ARC: arc / chord
+    LEG, EXACT, ARC, DS = [0], [True], [1.0], [0.0]  # EXACT: qd, qdd known analytically (PTP); ARC: arc / chord;
+    # DS: commanded path length over the interval ending at the sample (LIN)
     t = 0.0
     start = np.zeros(len(steps))
     end = np.zeros(len(steps))
@@ -179,8 +183,9 @@ def interpret(image: ProgramImage, wc) -> Interpretation:
     def lin_speed(s: Step) -> float:
         return s.speed_m_s if s.speed_m_s is not None and s.speed_m_s > 0 else wc.cell.process.speed_mm_s * MM
 
-    def sample(tk, qk, leg, qdk=None, qddk=None, arc=1.0):
+    def sample(tk, qk, leg, qdk=None, qddk=None, arc=1.0, ds=0.0):
         T_list.append(tk)
+        DS.append(float(ds))
         Q.append(qk)
         QD.append(np.zeros(chain.n) if qdk is None else qdk)
         QDD.append(np.zeros(chain.n) if qddk is None else qddk)
@@ -276,7 +281,8 @@ def interpret(image: ProgramImage, wc) -> Interpretation:
                 along = np.where(tau <= T_lin, L_lin * tau / T_lin if T_lin > 0 else L_lin,
                                  L_lin + (tau - T_lin) / (T_bl if T_bl > 0 else 1.0) * (blend.length if blend else 0.0))
                 chord = np.linalg.norm(np.diff(np.vstack([seg.position(u0), targets[:, :3, 3]]), axis=0), axis=1)
-                arc = np.where(chord > 1e-12, np.diff(np.r_[0.0, along]) / np.maximum(chord, 1e-12), 1.0)
+                d_along = np.diff(np.r_[0.0, along])
+                arc = np.where(chord > 1e-12, d_along / np.maximum(chord, 1e-12), 1.0)
                 flipped, stop, q_prev = None, None, q_cur
                 near = (math.inf, q_cur)  # the sample nearest the target (a blended one is not a sample)
                 for k in range(n):
@@ -293,7 +299,7 @@ def interpret(image: ProgramImage, wc) -> Interpretation:
                     j = int(np.argmax(jump))
                     if jump[j] > 1 and (flipped is None or abs(r.q[j] - q_cur[j]) > flipped[0]):
                         flipped = (float(abs(r.q[j] - q_cur[j])), j, tk)
-                    sample(tk, r.q, i, arc=max(1.0, float(arc[k])))
+                    sample(tk, r.q, i, arc=max(1.0, float(arc[k])), ds=d_along[k])
                     q_prev, q_cur = q_cur, r.q
                     dk = float(np.linalg.norm(targets[k, :3, 3] - seg.B[:3, 3]))
                     if dk < near[0]:
@@ -334,23 +340,27 @@ def interpret(image: ProgramImage, wc) -> Interpretation:
             raise ProgramError(f"unknown motion kind {st.kind!r}", st.where)
         end[i] = t
 
-    tt = np.array(T_list)
-    q = np.array(Q)
-    exact = np.array(EXACT)
-    qd, qdd = np.array(QD), np.array(QDD)
+    # where the axes cannot hold the programmed speed, the controller is slower (slowdown.retime)
+    from seamgen.verify.slowdown import retime
+
+    tt, q, leg = np.array(T_list), np.array(Q), np.array(LEG, int)
+    old_events = gun_events(image, ref, end)
+    tt, q, leg, src, arc_new, tmap, runs = retime(wc, pchain, steps, tt, q, leg, np.array(DS),
+                                                 lambda x: gun_state(old_events, x))
+    if any(r.retimed for r in runs):
+        start, end, ref = (np.array([tmap(float(x)) for x in a]) for a in (start, end, ref))
+    old = src >= 0
+    keep = np.maximum(src, 0)
+    exact = np.array(EXACT)[keep] & old
+    qd = np.where(old[:, None], np.array(QD)[keep], 0.0)
+    qdd = np.where(old[:, None], np.array(QDD)[keep], 0.0)
+    arc_f = np.where(old, np.array(ARC, float)[keep], arc_new)
     if len(tt) > 1:
         qd = np.where(exact[:, None], qd, np.gradient(q, tt, axis=0))
         qdd = np.where(exact[:, None], qdd, np.gradient(qd, tt, axis=0))
-    leg = np.array(LEG, int)
     # gun
-    events = []
-    for gsw in image.guns:  # a switch after the last step (KRL DISTANCE=1 on it): at its end
-        t_sw = ref[int(gsw.step)] if 0 <= gsw.step < len(steps) else (end[-1] if gsw.step >= len(steps) else 0.0)
-        events.append((float(t_sw + gsw.delay_s), bool(gsw.on)))
-    events.sort(key=lambda e: e[0])
-    gun = np.zeros(len(tt), bool)
-    for te, on in events:
-        gun[tt >= te - 1e-12] = on
+    events = gun_events(image, ref, end)
+    gun = gun_state(events, tt)
     on_t, off_t = _switch_times(events, float(tt[-1]))
     roles: list[str] = []
     for i, st in enumerate(steps):
@@ -368,7 +378,28 @@ def interpret(image: ProgramImage, wc) -> Interpretation:
         leg_names=tuple(st.where for st in steps), leg_kinds=tuple(st.kind for st in steps), leg_roles=tuple(roles),
         leg_seams=tuple("" for _ in steps), leg_t=np.column_stack([start, end]),
         gun_on_t=np.array(on_t, float), gun_off_t=np.array(off_t, float))
-    return Interpretation(traj, start, end, tuple(events), tuple(viol), np.array(ARC, float))
+    return Interpretation(traj, start, end, tuple(events), tuple(viol), arc_f, tuple(runs), ref)
+
+
+def gun_events(image: ProgramImage, ref: np.ndarray, end: np.ndarray) -> list[tuple[float, bool]]:
+    """(time, on) of the gun switches, sorted: the gun reference of the switching step + its
+    delay; a switch after the last step (KRL DISTANCE=1 on it): at its end."""
+    n = len(image.steps)
+    events = []
+    for gsw in image.guns:
+        t_sw = ref[int(gsw.step)] if 0 <= gsw.step < n else (end[-1] if gsw.step >= n else 0.0)
+        events.append((float(t_sw + gsw.delay_s), bool(gsw.on)))
+    events.sort(key=lambda e: e[0])
+    return events
+
+
+def gun_state(events, t: np.ndarray) -> np.ndarray:
+    """(K,) the gun's state at times t."""
+    t = np.asarray(t, float)
+    gun = np.zeros(len(t), bool)
+    for te, on in events:
+        gun[t >= te - 1e-12] = on
+    return gun
 
 
 def _config_text(kind: str | None, label) -> str:

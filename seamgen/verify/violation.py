@@ -8,7 +8,7 @@ from dataclasses import dataclass
 
 # printing order: root causes first
 KIND_ORDER = ("frames", "unreachable", "configuration", "configuration flip", "tracking", "axis", "coverage",
-              "speed", "collision", "nozzle", "self_collision", "clearance", "joint_limit", "velocity")
+              "speed", "bead", "slow", "collision", "nozzle", "self_collision", "clearance", "joint_limit", "velocity")
 
 
 @dataclass(frozen=True)

@@ -13,10 +13,12 @@ import numpy as np
 
 from seamgen.errors import ProgramError
 from seamgen.program.fmt import frame_matrix
-from seamgen.program.image import GunSwitch, ProgramImage, Step
+from seamgen.program.image import FlowSwitch, GunSwitch, ProgramImage, Step
+from seamgen.program.krl.dosing import flow_switch
 from seamgen.program.krl.parse import ACT_VARS
 from seamgen.program.krl.tree import (
-    BASE_NO, TOOL_NO, Assign, Bas, Call, Comment, Decl, Def, Doc, Fold, Motion, Trigger, declarations, modules, walk,
+    BASE_NO, TOOL_NO, AnoutOff, AnoutOn, Assign, Bas, Call, Comment, Decl, Def, Doc, Fold, Motion, Trigger,
+    declarations, modules, signals, walk,
 )
 from seamgen.units import from_deg, from_mm, from_ms
 
@@ -67,7 +69,9 @@ def image(doc: Doc) -> ProgramImage:
     BAS (#VEL_PTP,p) / 100 or BAS(#PTP_PARAMS,p) / 100. Gun: each TRIGGER WHEN DISTANCE=0
     (at the start) or 1 (at the end) of the next motion statement of its program. Tool,
     base and robroot: the `;  assumed TOOL_DATA[n] .. = {..}`, `BASE_DATA[m]` and
-    `$ROBROOT` comment lines of the TOOL_DATA/BASE_DATA numbers the program selects."""
+    `$ROBROOT` comment lines of the TOOL_DATA/BASE_DATA numbers the program selects.
+    Dosing: each ANOUT ON / ANOUT OFF / static $ANOUT[n]= a FlowSwitch at the next motion
+    (krl.dosing.flow_switch)."""
     mods = modules(doc)
     srcs = {k: s for k, (s, _) in mods.items() if s is not None}
     if not srcs:
@@ -109,6 +113,7 @@ def image(doc: Doc) -> ProgramImage:
           "pdat": None, "ldat": None, "fdat": None, "ori": None, "gun": None}
     steps: list[Step] = []
     guns: list[GunSwitch] = []
+    flows: list[FlowSwitch] = []
     blend: list[str] = []
     styles: set[str] = set()
     tools_used: dict = {}
@@ -120,6 +125,7 @@ def image(doc: Doc) -> ProgramImage:
     def run(stem: str, stack: tuple):
         src, dat = mods[stem]
         decls = declarations(dat)
+        sigs = signals(dat)
         pending: list = []  # (Trigger, where)
         ilf = None  # the inline form being executed
 
@@ -133,6 +139,8 @@ def image(doc: Doc) -> ProgramImage:
                     ilf = (n, m) if m else ilf
                     exec_items(n.body, n)
                     ilf = prev
+                elif isinstance(n, (AnoutOn, AnoutOff)) or (isinstance(n, Assign) and n.var.startswith("$ANOUT[")):
+                    flows.append(flow_switch(n, src.name, len(steps), sigs))
                 elif isinstance(n, Assign):
                     var = n.var.upper()
                     if var == "$VEL.CP":
@@ -250,7 +258,7 @@ def image(doc: Doc) -> ProgramImage:
         frames[key[0]] = assumed[key][0]
     return ProgramImage(
         fmt="krl", tool=frames["TOOL"], base=frames["BASE"], robroot=frames["ROBROOT"], config_kind="kuka",
-        steps=tuple(steps), guns=tuple(guns),
+        steps=tuple(steps), guns=tuple(guns), flows=tuple(flows),
         meta={"main": main_src.stem, "programs": sorted(s.stem for s in srcs.values()), "comments": comments,
               "folds": folds, "blend": tuple(blend), "gun_output": st["gun"],
               "style": "+".join(sorted(styles)) or None, "tool_no": tool_no, "base_no": base_no,

@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from seamgen.program.fmt import MAX_NAME, ang, frame_values, num, pos, sanitize_name, unique_names
+from seamgen.program.krl.dosing import flow_nodes
 from seamgen.program.krl.tree import (
     BASE_NO, TOOL_NO, Assign, Bas, Call, Comment, Decl, Def, DefDat, Doc, End, EndDat, Fold, Header, KrlFile, Motion,
     Num, Trigger, format,
@@ -252,8 +253,15 @@ def lower(ml: MotionList, name: str = "SEAMGEN", inline_forms: bool = False, gun
             if first is not None:
                 cut = num(to_mm((1 - REDUCTION_BUDGET) * ml.tol_pos_m), 3)
                 pg.body.append(Assign(var="$APO.CDIS", value=Num(plan[first].cdis), comment=f" mm, corner cut <= {cut} mm"))
+        flow = flow_nodes(ml.dosing) if ml.dosing is not None and sp.flow is not None else None
+        if flow is not None:
+            pg.decl.append(flow[0])
         for k, mv in enumerate(plan):
+            if flow is not None and k == sp.flow[0]:
+                pg.body += flow[1]
             pg.move(mv, first_cdis_at_top=k == first)
+            if flow is not None and k == sp.flow[1]:
+                pg.body += flow[2]
         lins = sp.lins
         comments = [f" seam {sp.seam}: {len(lins)} LIN points for {num(to_mm(sp.length_m), 1)} mm "
                     f"({num(len(lins) / sp.length_m if sp.length_m else 0, 1)} /m; a dense export has {sp.dense_points})",

@@ -10,9 +10,10 @@ import re
 
 from seamgen.errors import ProgramError
 from seamgen.program.fmt import MAX_NAME
+from seamgen.program.krl.dosing import anout_index, check_static, convert_anout
 from seamgen.program.krl.tree import (
-    Assign, Bas, Blank, Call, Comment, Decl, Def, DefDat, Doc, End, EndDat, Fold, Header, KrlFile, Motion, Node, Num,
-    Trigger, declarations, modules, value_text, walk,
+    AnoutOff, AnoutOn, Assign, Bas, Blank, Call, Comment, Decl, Def, DefDat, Doc, End, EndDat, Fold, Header, KrlFile,
+    Motion, Node, Num, Signal, Trigger, declarations, modules, signals, value_text, walk,
 )
 
 GRAMMAR = r"""
@@ -23,7 +24,7 @@ dat_file: _pre defdat_line _dbody enddat_line _post
 _pre: (header_line | comment_line | blank_line)*
 _post: (comment_line | blank_line)*
 _body: (stmt_line | comment_line | blank_line | fold)*
-_dbody: (decl_line | comment_line | blank_line | dat_fold)*
+_dbody: (decl_line | signal_line | comment_line | blank_line | dat_fold)*
 
 header_line: HEADER NL
 comment_line: COMMENT NL
@@ -36,13 +37,16 @@ fold: FOLD_OPEN NL _body FOLD_CLOSE NL
 dat_fold: FOLD_OPEN NL _dbody FOLD_CLOSE NL
 stmt_line: _stmt [COMMENT] NL
 decl_line: DECL TYPE NAME EQ struct [COMMENT] NL
+signal_line: SIGNAL NAME ANOUT_VAR [COMMENT] NL
 
-_stmt: bas | assign | motion | trigger | call
+_stmt: bas | assign | motion | trigger | call | anout_on | anout_off
 bas: BAS LPAR ENUM "," value RPAR
-assign: (SYSVAR | NAME) EQ value
+assign: (SYSVAR | NAME | ANOUT_VAR) EQ value
 motion: MOVE NAME APPROX*
 trigger: TRIGGER WHEN DISTANCE EQ NUMBER DELAY EQ NUMBER DO SYSVAR "[" NUMBER "]" EQ BOOL
 call: NAME PARENS
+anout_on: ANOUT ON NAME EQ NUMBER STAR SYSVAR [PLUSMINUS NUMBER] [DELAY EQ NUMBER] [MINIMUM EQ NUMBER] [MAXIMUM EQ NUMBER]
+anout_off: ANOUT OFF NAME
 value: NUMBER | ENUM | BOOL | NAME | index
 index: NAME "[" NUMBER "]"
 struct: "{" field ("," field)* "}"
@@ -69,6 +73,15 @@ DISTANCE.2: /DISTANCE\b/i
 DELAY.2: /DELAY\b/i
 DO.2: /DO\b/i
 BOOL.2: /(TRUE|FALSE)\b/i
+SIGNAL.2: /SIGNAL\b/i
+ANOUT.2: /ANOUT\b/i
+ON.2: /ON\b/i
+OFF.2: /OFF\b/i
+MINIMUM.2: /MINIMUM\b/i
+MAXIMUM.2: /MAXIMUM\b/i
+ANOUT_VAR.3: /\$ANOUT\[[ \t]*\d+[ \t]*\]/i
+STAR: "*"
+PLUSMINUS: /[+-]/
 PARENS: /\([ \t]*\)/
 LPAR: "("
 RPAR: ")"
@@ -273,6 +286,10 @@ class _Converter:
             return self.layout(EndDat(), tree)
         if d == "decl_line":
             return self.layout(self.decl(tree), tree)
+        if d == "signal_line":
+            line = kids[0].line
+            return self.layout(Signal(name=self.name(kids[1], line), output=Num(str(anout_index(str(kids[2]), self.err, line)))),
+                               tree)
         if d == "stmt_line":
             st = kids[0]
             return self.layout(self.stmt(st), tree)
@@ -300,7 +317,10 @@ class _Converter:
             var = str(lhs)
             key = var.upper()
             v = self.value(value, line)
-            if key in SYSVARS:
+            if lhs.type == "ANOUT_VAR":
+                check_static(key, v, self.err, line)
+                var = f"$ANOUT[{anout_index(key, self.err, line)}]"
+            elif key in SYSVARS:
                 want = SYSVARS[key]
                 ok = {"number": isinstance(v, Num), "enum": isinstance(v, str) and v.startswith("#"),
                       "bool": v in ("TRUE", "FALSE")}.get(want)
@@ -339,6 +359,8 @@ class _Converter:
                 raise self.err(f"bad output number $OUT[{o}]", line)
             b = [t for t in k if t.type == "BOOL"][0]
             return Trigger(distance=Num(str(d)), delay=Num(str(dl)), output=Num(str(o)), value=str(b).upper())
+        if tree.data in ("anout_on", "anout_off"):
+            return convert_anout(self, tree, line)
         if tree.data == "call":
             nm, parens = k
             return Call(name=self.name(nm, line), parens=str(parens))
@@ -439,6 +461,9 @@ def parse(files: dict[str, str]) -> Doc:
                 if d is None or d.type != want:
                     raise ProgramError(f"{n.var}={n.value}: no DECL {want} {n.value} in {stem}.dat",
                                        f"{src.name}:{n.line}")
+            elif isinstance(n, (AnoutOn, AnoutOff)) and n.signal.upper() not in signals(dat):
+                raise ProgramError(f"ANOUT {'ON' if isinstance(n, AnoutOn) else 'OFF'} {n.signal}: the signal is not "
+                                   f"declared (SIGNAL {n.signal} $ANOUT[n] in {stem}.dat)", f"{src.name}:{n.line}")
             elif isinstance(n, Call):
                 if n.name.upper() not in by_stem or by_stem[n.name.upper()][0] is None:
                     raise ProgramError(f"call of {n.name}( ): there is no {n.name}.src", f"{src.name}:{n.line}")

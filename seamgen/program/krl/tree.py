@@ -139,7 +139,7 @@ class Bas(Node):
 @dataclass(kw_only=True)
 class Assign(Node):
     """$VEL.CP=0.100, $APO.CDIS=.., $TOOL=TOOL_DATA[1], $BASE=.., $IPO_MODE=#BASE,
-    $ORI_TYPE=#VAR, $BWDSTART=FALSE, PDAT_ACT=PPDAT1, LDAT_ACT=.., FDAT_ACT=..;
+    $ORI_TYPE=#VAR, $BWDSTART=FALSE, PDAT_ACT=PPDAT1, LDAT_ACT=.., FDAT_ACT=.., $ANOUT[1]=0.4000;
     value: Num, or the text of a symbol (#BASE, TRUE, PPDAT1, TOOL_DATA[1])."""
 
     var: str
@@ -181,6 +181,49 @@ class Trigger(Node):
     def stmt(self):
         return (f"TRIGGER WHEN DISTANCE={self.distance} DELAY={self.delay} DO $OUT[{self.output}]="
                 f"{self.value}")
+
+
+@dataclass(kw_only=True)
+class Signal(Node):
+    """SIGNAL NAME $ANOUT[n] in a .dat: the name of an analog output."""
+
+    name: str
+    output: Num
+
+    def stmt(self):
+        return f"SIGNAL {self.name} $ANOUT[{self.output}]"
+
+
+@dataclass(kw_only=True)
+class AnoutOn(Node):
+    """ANOUT ON NAME = factor * $VEL_ACT [+|- offset] [DELAY=s] [MINIMUM=u] [MAXIMUM=u]: the
+    cyclic analog output following the path velocity (m/s); None: not written."""
+
+    signal: str
+    factor: Num
+    element: str = "$VEL_ACT"
+    sign: str | None = None  # '+' | '-' before the offset
+    offset: Num | None = None
+    delay: Num | None = None
+    minimum: Num | None = None
+    maximum: Num | None = None
+
+    def stmt(self):
+        s = f"ANOUT ON {self.signal} = {self.factor} * {self.element}"
+        if self.offset is not None:
+            s += f" {self.sign} {self.offset}"
+        for key, v in (("DELAY", self.delay), ("MINIMUM", self.minimum), ("MAXIMUM", self.maximum)):
+            if v is not None:
+                s += f" {key}={v}"
+        return s
+
+
+@dataclass(kw_only=True)
+class AnoutOff(Node):
+    signal: str
+
+    def stmt(self):
+        return f"ANOUT OFF {self.signal}"
 
 
 @dataclass(kw_only=True)
@@ -267,6 +310,11 @@ def modules(doc: Doc) -> dict:
         s, d = out.get(f.stem.upper(), (None, None))
         out[f.stem.upper()] = (f, d) if f.is_src else (s, f)
     return out
+
+
+def signals(dat: KrlFile | None) -> dict:
+    """{NAME: Signal} of the SIGNAL declarations of a .dat (names upper case)."""
+    return {} if dat is None else {n.name.upper(): n for n in walk(dat.lines) if isinstance(n, Signal)}
 
 
 def declarations(dat: KrlFile | None) -> dict:

@@ -13,7 +13,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from seamgen.errors import ProgramError
-from seamgen.program.image import GunSwitch, ProgramImage, Step
+from seamgen.program.image import FlowSwitch, GunSwitch, ProgramImage, Step
 from seamgen.program.rapid.tree import PTP_SPEED, ROBROOT_COMMENT, Arr, Doc, Line, Name, Num, Str, value_text
 from seamgen.units import from_deg, from_mm
 
@@ -21,6 +21,7 @@ PREDEFINED_ZONES_MM = {"z0": 0.3, "z1": 1, "z5": 5, "z10": 10, "z15": 15, "z20":
                        "z50": 50, "z60": 60, "z80": 80, "z100": 100, "z150": 150, "z200": 200}  # the controller's zNN
 DATA_TYPES = ("robtarget", "jointtarget", "tooldata", "wobjdata", "speeddata", "zonedata", "triggdata")
 MOTIONS = ("movel", "movej", "moveabsj", "triggl", "triggj")
+FLOW_RE = re.compile(r"^ flow signal ([A-Za-z]\w*): analog output (\d+), logical ([-+]?[\d.]+) \.\. ([-+]?[\d.]+)\b")
 
 
 def _num(v, where: str, what: str) -> float:
@@ -92,6 +93,7 @@ class RapidReader:
         self.comments: list[tuple[str, str]] = []
         self.robroot = None
         self.module = None
+        self.flow_signals: dict[str, tuple] = {}  # upper name -> (name, output, minimum, maximum)
         first = None
         for fname, lines in doc.files:
             cur = None
@@ -102,6 +104,8 @@ class RapidReader:
                     self.comments.append((where, ln.comment))
                     if ln.kind == "comment" and ln.comment.startswith(ROBROOT_COMMENT):
                         self._robroot(ln.comment[len(ROBROOT_COMMENT):], where)
+                    elif ln.kind == "comment" and FLOW_RE.match(ln.comment):
+                        self._flow_signal(FLOW_RE.match(ln.comment), where)
                 if ln.kind == "module":
                     self.module = self.module or ln.name
                 elif ln.kind == "decl":
@@ -135,6 +139,22 @@ class RapidReader:
         except (UnexpectedInput, IndexError, AttributeError):
             raise ProgramError("the robot base comment needs [[x,y,z],[q1,q2,q3,q4]]", where) from None
         self.robroot = _pose(v, where, "robot base")
+
+    def _flow_signal(self, m, where: str):
+        name, out, lo, hi = m.group(1), int(m.group(2)), float(m.group(3)), float(m.group(4))
+        if not (out >= 1 and lo < hi):
+            raise ProgramError(f"flow signal {name}: needs an output >= 1 and logical minimum < maximum", where)
+        self.flow_signals[name.upper()] = (name, out, lo, hi)
+
+    def _signal(self, v, where: str, what: str) -> tuple:
+        """(name, output, minimum, maximum) of the analog output named v."""
+        if not isinstance(v, Name):
+            raise ProgramError(f"{what}: expected the name of an analog output", where)
+        sig = self.flow_signals.get(v.text.upper())
+        if sig is None:
+            raise ProgramError(f"{what}: no '! flow signal {v.text}: analog output n, logical lo .. hi' comment "
+                               "(its output and clamp are unknown)", where)
+        return sig
 
     def _declare(self, ln: Line, where: str):
         t = ln.dtype.lower()
@@ -257,6 +277,24 @@ class RapidReader:
                 raise ProgramError("the TriggIO value of a digital output is 0 or 1", where)
             if "dodelay" in opts and _num(opts["dodelay"].value, where, "\\DODelay") < 0:
                 raise ProgramError("\\DODelay must be >= 0 (s)", where)
+        elif name == "triggspeed":
+            if len(pos_args) != 5 or set(opts) - {"start"} or ("start" in opts and opts["start"].value is not None):
+                raise ProgramError("seamgen reads TriggSpeed triggdata, distance [\\Start], ScaleLag (s), analog "
+                                   "output, ScaleValue (per mm/s) and no other option", where)
+            self._ref(pos_args[0], "triggdata", where, "TriggSpeed")
+            if _num(pos_args[1], where, "TriggSpeed distance") != 0:
+                raise ProgramError("seamgen reads TriggSpeed at distance 0 (\\Start: the start point, else the end "
+                                   "point)", where)
+            if _num(pos_args[2], where, "TriggSpeed ScaleLag") < 0:
+                raise ProgramError("TriggSpeed ScaleLag must be >= 0 (s)", where)
+            self._signal(pos_args[3], where, "TriggSpeed")
+            if _num(pos_args[4], where, "TriggSpeed ScaleValue") < 0:
+                raise ProgramError("TriggSpeed ScaleValue must be >= 0 (signal per mm/s)", where)
+        elif name == "setao":
+            if len(pos_args) != 2 or opts:
+                raise ProgramError("SetAO takes an analog output and a value", where)
+            self._signal(pos_args[0], where, "SetAO")
+            _num(pos_args[1], where, "SetAO value")
         elif name in MOTIONS:
             trig = name.startswith("trigg")
             n_pos = 5 if trig else 4
@@ -288,12 +326,13 @@ class RapidReader:
                 raise ProgramError(f"PROC {ln.name} takes no arguments", where)
         else:
             raise ProgramError(f"{ln.name} is not an instruction seamgen reads (MoveAbsJ, MoveJ, MoveL, TriggL, "
-                               "TriggJ, TriggIO, VelSet, ConfJ, ConfL) nor a PROC of the module", where)
+                               "TriggJ, TriggIO, TriggSpeed, SetAO, VelSet, ConfJ, ConfL) nor a PROC of the module", where)
 
     def _run(self):
         """Execute main(): steps, gun switches, tool and work object."""
         self.steps: list[Step] = []
         self.guns: list[GunSwitch] = []
+        self.flows: list[FlowSwitch] = []
         self.tool = self.wobj = None
         self.tool_name = self.wobj_name = None
         state = {"override": 100.0, "trig": {}, "pending": []}
@@ -311,8 +350,13 @@ class RapidReader:
             opts = {a.opt.lower(): a for a in ln.args if a.opt is not None}
             if name == "velset":
                 state["override"] = pos_args[0].value
-            elif name == "triggio":
+            elif name in ("triggio", "triggspeed"):
                 state["trig"][pos_args[0].text.upper()] = (f, n, ln)
+            elif name == "setao":
+                sig, out, _, _ = self._signal(pos_args[0], where, "SetAO")
+                v = pos_args[1].value
+                self.flows.append(FlowSwitch(f, n, v != 0, len(self.steps), sig, out,
+                                             *(("constant", 0.0, v, 0.0, 0.0, 1.0) if v != 0 else ())))
             elif name in MOTIONS:
                 self._motion(f, n, ln, name, pos_args, opts, state)
             elif ln.name.upper() in self.procs:
@@ -359,7 +403,23 @@ class RapidReader:
                 src = state["trig"].get(t.text.upper())
                 if src is None:
                     raise ProgramError(f"triggdata {t.text} is not set by a TriggIO before this move", where)
-                self.guns.append(self._gun(src, k, step, where))
+                if src[2].name.lower() == "triggspeed":
+                    self.flows.append(self._flow(src, k))
+                else:
+                    self.guns.append(self._gun(src, k, step, where))
+
+    def _flow(self, src, k: int) -> FlowSwitch:
+        """TriggSpeed at distance 0: from the start point (\\Start, step k) or the end point (the
+        start of step k + 1); ScaleValue per mm/s -> factor per m/s; ScaleValue 0 switches off."""
+        f, n, ln = src
+        pos_args = [a.value for a in ln.args if a.opt is None]
+        start = any(a.opt is not None and a.opt.lower() == "start" for a in ln.args)
+        sig, out, lo, hi = self._signal(pos_args[3], f"{f}:{n}", "TriggSpeed")
+        step, scale = k if start else k + 1, pos_args[4].value
+        if scale == 0:
+            return FlowSwitch(f, n, False, step, sig, out)
+        return FlowSwitch(f, n, True, step, sig, out, "speed_proportional", scale * 1000.0, 0.0, pos_args[2].value,
+                          lo, hi)
 
     def _gun(self, src, k: int, step: Step, where: str) -> GunSwitch:
         f, n, ln = src
@@ -386,7 +446,7 @@ def image(doc: Doc) -> ProgramImage:
     base = p.wobj if p.wobj is not None else np.eye(4)
     return ProgramImage(
         fmt="rapid", tool=p.tool, base=base, robroot=p.robroot, config_kind="abb", steps=tuple(p.steps),
-        guns=tuple(p.guns),
+        guns=tuple(p.guns), flows=tuple(p.flows),
         meta={"module": p.module, "comments": p.comments, "tool": p.tool_name, "wobj": p.wobj_name,
               "files": [f for f, _ in doc.files]},
     )

@@ -11,7 +11,7 @@ from scipy.spatial.transform import Rotation
 from seamgen.program.fmt import ang, num, pos, sanitize_name, unique_names
 from seamgen.program.motionlist import Lin, MotionList, Ptp
 from seamgen.program.rapid.tree import (
-    PTP_SPEED, ROBROOT_COMMENT, Arg, Arr, Doc, Line, Name, Num, Str, format, value_text,
+    FLOW_COMMENT, PTP_SPEED, ROBROOT_COMMENT, Arg, Arr, Doc, Line, Name, Num, Str, format, value_text,
 )
 from seamgen.units import from_ms, to_deg, to_mm
 
@@ -30,7 +30,10 @@ QUAT_DIGITS = 7  # RAPID num is a 32-bit float: 7 decimals of a unit quaternion
 SPEED_DIGITS = 3  # mm/s
 ZONE_DIGITS = 3  # mm
 ZONE_ORI_DIGITS = 3  # deg
-TIME_DIGITS = 4  # s (TriggIO \Time, \DODelay)
+TIME_DIGITS = 4  # s (TriggIO \Time, \DODelay, TriggSpeed ScaleLag)
+SCALE_DIGITS = 8  # TriggSpeed ScaleValue (signal per mm/s)
+VALUE_DIGITS = 4  # SetAO value (signal, fraction of full scale)
+CLAMP_DIGITS = 3
 BLEND_BUDGET = 0.2  # share of the angle tolerance a zone's reorientation may use (cf. motion)
 N_AX = 6
 # RAPID reserved words (a module or routine must not be named so) and the names this module fixes
@@ -100,7 +103,11 @@ def lower(ml: MotionList, name: str = "SEAMGEN", gun_signal: str = GUN_SIGNAL) -
     mod = sanitize_name(name, "SG", MAX_NAME)
     if mod.upper() in RESERVED or mod.upper() in (TOOL.upper(), WOBJ.upper(), HOME.upper(), gun_signal.upper()):
         mod = ("SG_" + mod)[:MAX_NAME]
-    fixed = [mod, "main", TOOL, WOBJ, HOME, gun_signal, PTP_SPEED, PTP_ZONE, "fine"]
+    dosing = ml.dosing
+    if dosing is not None and dosing.offset != 0:
+        raise ValueError(f"RAPID TriggSpeed has no offset: dosing offset {dosing.offset} cannot be written")
+    fixed = [mod, "main", TOOL, WOBJ, HOME, gun_signal, PTP_SPEED, PTP_ZONE, "fine"] + \
+        ([dosing.signal] if dosing is not None else [])
     procs = unique_names([f"SEAM_{s.seam}" for s in ml.seams], "SEAM", MAX_NAME, taken=fixed)
     conf = ml.confdata
     st = ml.stats()
@@ -137,6 +144,8 @@ def lower(ml: MotionList, name: str = "SEAMGEN", gun_signal: str = GUN_SIGNAL) -
         for gi, g in enumerate(sp.guns):
             raws.append(f"{S}_{'ON' if g.on else 'OFF'}")
             keys.append(("g", si, gi))
+        raws += [f"{S}_FLOW_ON", f"{S}_FLOW_OFF"]
+        keys += [("flow", si, True), ("flow", si, False)]
     for n, _ in enumerate(ml.final):
         raws.append(f"HOME_VIA{n + 1}")
         keys.append(("f", n))
@@ -154,6 +163,8 @@ def lower(ml: MotionList, name: str = "SEAMGEN", gun_signal: str = GUN_SIGNAL) -
           C(f" gun: digital output {gun_signal} by TriggIO + TriggL; free moves {PTP_SPEED} at VelSet "
             f"{_pct(ml.vel_ptp_pct)} % like the checked run"),
           C(ROBROOT_COMMENT + " " + value_text(pose_value(ml.robroot.T))),
+          *([C(FLOW_COMMENT.format(name=dosing.signal, output=dosing.output, lo=num(dosing.minimum, CLAMP_DIGITS),
+                                   hi=num(dosing.maximum, CLAMP_DIGITS)))] if dosing is not None else []),
           C(f" {TOOL}: TCP in the flange frame; mass {num(TOOL_MASS_KG, 1)} kg at half the TCP offset is ASSUMED "
             "(no load data known): correct it"),
           Line("decl", TOOL, "PERS", "tooldata", _tooldata(ml.tool.T)),
@@ -188,6 +199,7 @@ def lower(ml: MotionList, name: str = "SEAMGEN", gun_signal: str = GUN_SIGNAL) -
                   f"{num(st['tolerance_deg'], 3)} deg)"),
                 Line("stmt", "ConfJ", args=(Arg(None, "On"),)),
                 Line("stmt", "ConfL", args=(Arg(None, "On"),))]
+        flow = _flow_lines(dosing, sp.flow, names, si, trig_decl)
         mode = None
         for i, m in enumerate(sp.moves):
             pname = names[("m", si, i)]
@@ -197,9 +209,12 @@ def lower(ml: MotionList, name: str = "SEAMGEN", gun_signal: str = GUN_SIGNAL) -
                 body.append(Line("stmt", "VelSet", args=(Arg(_n(pct)), Arg(_n(VELSET_MAX)))))
                 mode = want
             trigs = []
+            before, flow_trigs, after = flow.get(i, ([], [], []))
+            body += before
             for tname, g in sorted(at.get(i, []), key=lambda e: e[1].t):
                 trigs.append(tname)
                 body.append(_triggio(tname, g, gun_signal))
+            trigs += flow_trigs
             if isinstance(m, Ptp):
                 zone = PTP_ZONE if m.approx else "fine"
                 if m.cartesian:
@@ -216,6 +231,7 @@ def lower(ml: MotionList, name: str = "SEAMGEN", gun_signal: str = GUN_SIGNAL) -
             speed = speeds[num(to_mm(m.speed_m_s), SPEED_DIGITS)]
             zone = zones[num(to_mm(m.approx_m), ZONE_DIGITS)] if m.approx_m > 0 else "fine"
             body.append(Line("stmt", "TriggL" if trigs else "MoveL", args=_move_args(pname, speed, zone, trigs)))
+            body += after
         M += decl + trig_decl
         bodies.append((proc, body))
 
@@ -241,6 +257,32 @@ def _tooldata(T) -> Arr:
     cog = _arr(*(pos(v / 2.0) for v in T[:3, 3]))
     load = _arr(num(TOOL_MASS_KG, 1), cog, _arr("1", "0", "0", "0"), "0", "0", "0")
     return Arr((Name("TRUE"), pose_value(T), load))
+
+
+def _flow_lines(dosing, span, names, si: int, trig_decl: list) -> dict:
+    """{move index: (lines before it, its flow triggdata, lines after it)}: TriggSpeed on at the
+    start of the pass's first move (0\\Start) and off (ScaleValue 0) at the end point of its
+    last; constant dosing: SetAO before and after. Appends the VAR triggdata to trig_decl."""
+    if dosing is None or span is None:
+        return {}
+    a, b = span
+    out: dict = {a: ([], [], []), b: ([], [], [])}
+    sig = Arg(Name(dosing.signal))
+    if dosing.mode == "constant":
+        value = float(dosing.command([dosing.nominal_speed_m_s])[0])
+        out[a][0].append(Line("stmt", "SetAO", args=(sig, Arg(Num(num(value, VALUE_DIGITS))))))
+        out[b][2].append(Line("stmt", "SetAO", args=(sig, Arg(Num("0")))))
+        return out
+    on, off = names[("flow", si, True)], names[("flow", si, False)]
+    lag = Arg(Num(num(dosing.lead_s, TIME_DIGITS)))
+    scale = Arg(Num(num(dosing.factor / 1000.0, SCALE_DIGITS)))  # signal per mm/s
+    trig_decl += [Line("decl", on, "VAR", "triggdata"), Line("decl", off, "VAR", "triggdata")]
+    out[a][0].append(Line("stmt", "TriggSpeed", args=(Arg(Name(on)), Arg(Num("0")), Arg(None, "Start"), lag, sig,
+                                                      scale)))
+    out[a][1].append(on)
+    out[b][0].append(Line("stmt", "TriggSpeed", args=(Arg(Name(off)), Arg(Num("0")), lag, sig, Arg(Num("0")))))
+    out[b][1].append(off)
+    return out
 
 
 def _triggio(tname: str, g, signal: str) -> Line:

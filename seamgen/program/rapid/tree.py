@@ -9,6 +9,10 @@ from dataclasses import dataclass
 
 PTP_SPEED = "vmax"  # free moves at the robot's maximum, scaled by VelSet to the checked %
 ROBROOT_COMMENT = " assumed robot base in the world (base frame, system parameters):"
+# the analog output of the dosing signal (it exists in the I/O configuration; its logical
+# range there is the clamp); the reader parses this comment (rapid.image FLOW_RE)
+FLOW_COMMENT = (" flow signal {name}: analog output {output}, logical {lo} .. {hi} (= the clamp; I/O configuration), "
+                "1.0 = full scale")
 INDENT = "  "  # rapidchecker's default indentation_size = 2
 
 

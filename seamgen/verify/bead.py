@@ -1,0 +1,204 @@
+"""The bead the program lays, from what it writes, and how its sealing speed agrees with the
+checked run's.
+
+* Flow signal (`program_bead`): on / off at the gun reference of the step each
+  ProgramImage.flows switch belongs to (its start, or the instant the TCP passes its blended
+  start point, as for the gun); while on, the switch's own terms (mode, factor per m/s,
+  offset, clamp, lead: a seamgen.bead.Dosing) make the signal from the interpreted TCP
+  speed. The dosing unit's lag is the *cell's* (`process.dosing_lag_ms`: the physical unit,
+  not something a program states); the nominal bead is the *cell's* dosing at the process
+  speed (Dosing.from_process), so a program whose factor is halved lays half the bead.
+* A program without any flow switch (a parser that does not read them yet): the signal is
+  assumed as `seamgen check` assumes it (the cell's dosing, on over each run of LINs around
+  an open gun); the metrics say so ("flow": "cell").
+* Speed agreement (`speed_agreement`): |v_program - v_checked| / v_checked at equal TCP arc
+  length from the gun-on instant of each bead, over the gun-on part."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from seamgen.bead import Dosing
+from seamgen.bead.model import V_EPS, first_order_lag
+from seamgen.program.image import FlowSwitch, ProgramImage
+from seamgen.units import MM
+
+
+def switch_dosing(fs: FlowSwitch, process) -> Dosing:
+    """The Dosing a flow switch writes, with the cell's lag (the dosing unit's)."""
+    lag = process.dosing_lag_ms / 1000.0
+    if fs.mode == "constant":
+        return Dosing(mode="constant", factor=0.0, offset=fs.offset, minimum=fs.minimum, maximum=fs.maximum,
+                      lag_s=lag, lead_s=fs.lead_s, signal=fs.signal, output=fs.output)
+    return Dosing(mode=fs.mode, factor=fs.factor, offset=fs.offset, minimum=fs.minimum, maximum=fs.maximum,
+                  lag_s=lag, lead_s=fs.lead_s, signal=fs.signal, output=fs.output)
+
+
+def flow_intervals(image: ProgramImage, ref: np.ndarray, t_end: float, signal: str = ""):
+    """[(t_on, t_off, FlowSwitch)] of the flow signal (the cell's signal name if the program's
+    switches name one): each on switch until the next switch of that signal, or the end."""
+    flows = [f for f in image.flows if not signal or not f.signal or f.signal == signal]
+    n = len(image.steps)
+
+    def at(f):
+        return float(ref[f.step]) if 0 <= f.step < n else (t_end if f.step >= n else 0.0)
+
+    order = sorted(range(len(flows)), key=lambda k: (at(flows[k]), k))
+    out = []
+    for m, k in enumerate(order):
+        f = flows[k]
+        if not f.on:
+            continue
+        t_next = at(flows[order[m + 1]]) if m + 1 < len(order) else t_end
+        out.append((at(f), t_next, f))
+    return out
+
+
+def assumed_intervals(traj) -> list[tuple[float, float, None]]:
+    """Without flow switches: the signal on over every run of LIN legs that opens the gun."""
+    out, a = [], None
+    for i, kind in enumerate(traj.leg_kinds):
+        if kind == "lin" and a is None:
+            a = i
+        if a is not None and (kind != "lin" or i == len(traj.leg_kinds) - 1):
+            b = i if kind == "lin" else i - 1
+            if any(r == "seal" for r in traj.leg_roles[a:b + 1]):
+                out.append((float(traj.leg_t[a, 0]), float(traj.leg_t[b, 1]), None))
+            a = None
+    return out
+
+
+def program_bead(image: ProgramImage, wc, traj, ref: np.ndarray, v: np.ndarray, v_ref: np.ndarray):
+    """The bead of the interpreted program. v (K,): TCP speed; v_ref (K,): process speed at
+    the gun-on samples (NaN elsewhere). Returns (u, flow, ratio (NaN where not judged),
+    intervals [(t_on, t_off, FlowSwitch | None)], source 'program' | 'cell')."""
+    proc = wc.cell.process
+    cell = Dosing.from_process(proc)
+    t = traj.t
+    if image.flows:
+        iv, source = flow_intervals(image, ref, float(t[-1]), proc.flow_signal.name), "program"
+    else:
+        iv, source = assumed_intervals(traj), "cell"
+    u = np.zeros(len(t))
+    for a, b, fs in iv:
+        d = cell if fs is None else switch_dosing(fs, proc)
+        m = (t >= a - 1e-9) & (t < b - 1e-9)
+        ahead = np.interp(t[m] + d.lead_s, t, v, right=0.0)
+        u[m] = d.command(ahead)
+    q = first_order_lag(t, u, proc.dosing_lag_ms / 1000.0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        nominal = cell.nominal(np.nan_to_num(v_ref, nan=1.0))
+        ratio = np.where(v > V_EPS, q / np.maximum(v, V_EPS) / nominal, np.nan)
+    ratio = np.where(np.isfinite(v_ref), ratio, np.nan)
+    return u, q, ratio, iv, source
+
+
+def _along(traj, v_at) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Per gun-on stretch: (TCP arc length from the gun-on instant, speed) at its samples."""
+    out = []
+    t, P = traj.t, traj.tcp[:, :3, 3]
+    for a, b in zip(traj.gun_on_t, traj.gun_off_t):
+        idx = np.flatnonzero((t > a) & (t < b))
+        if len(idx) < 2:
+            continue
+        k = idx[0]
+        w = (a - t[k - 1]) / (t[k] - t[k - 1]) if k > 0 and t[k] > t[k - 1] else 1.0
+        p0 = (1 - w) * P[max(k - 1, 0)] + w * P[k]
+        s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(np.vstack([p0, P[idx]]), axis=0), axis=1))])[1:]
+        out.append((s, v_at(idx)))
+    return out
+
+
+def speed_agreement(wc, reference, interp) -> dict | None:
+    """max / median of |v_program - v_checked| / v_checked (%) at equal TCP arc length from
+    each bead's gun-on instant, over the checked gun-on samples both beads cover; the
+    program's speed of an interval is placed at its middle. None without a common bead."""
+    from seamgen.check.samples import speed_profile
+    from seamgen.verify.compare import tcp_speed
+
+    traj = interp.trajectory
+    v_prog = tcp_speed(traj, interp.arc_factor)
+    v_chk = speed_profile(reference, wc.chain)
+    prog = _along(traj, lambda idx: v_prog[idx])
+    chk = _along(reference, lambda idx: v_chk[idx])
+    devs = []
+    for (s_p, vp), (s_c, vc) in zip(prog, chk):
+        ds = np.diff(np.r_[0.0, s_p])
+        mid = s_p - ds / 2  # an interval's speed at its middle
+        inside = (s_c >= mid[0]) & (s_c <= mid[-1])
+        devs.append(np.abs(np.interp(s_c[inside], mid, vp) - vc[inside]) / vc[inside] * 100.0)
+    if not devs or not sum(len(d) for d in devs):
+        return None
+    d = np.concatenate(devs)
+    return {"max_pct": round(float(d.max()), 4), "median_pct": round(float(np.median(d)), 4), "samples": int(len(d)),
+            "v_min_mm_s": round(float(min(np.min(v) for _, v in prog)) / MM, 2)}
+
+
+def bead_violations(image: ProgramImage, wc, traj, ref: np.ndarray, v: np.ndarray, vref: np.ndarray,
+                    report: bool = True) -> dict:
+    """The bead of the interpreted program against the cell's nominal bead over the gun-on
+    samples. Returns {"violations" (with report: 'bead' beyond process.bead_tolerance_pct,
+    'slow' below process.min_speed_pct), "deviation" {mean, max} %, "min_speed_pct", "flow"}.
+    A bead violation names what makes it: no flow signal while the gun is open -> the first
+    gun-on motion of the span; a signal unlike the cell's dosing -> the flow switch that
+    writes it (FILE:LINE); else the motion of the worst sample (speed change, lag)."""
+    from seamgen.check import spans
+    from seamgen.verify.violation import Violation
+
+    proc = wc.cell.process
+    cell = Dosing.from_process(proc)
+    g = traj.gun
+    gi = np.flatnonzero(g)
+    u, _, ratio, iv, source = program_bead(image, wc, traj, ref, v, np.where(g, vref, np.nan))
+    bdev = np.where(g, np.nan_to_num(np.abs(ratio - 1.0) * 100.0, nan=100.0), 0.0)
+    slow = np.where(g, v / vref * 100.0, 100.0)
+    t = traj.t
+    u_cell = cell.command(np.interp(t + cell.lead_s, t, v, right=0.0))
+    steps = image.steps
+    out: list[Violation] = []
+
+    def active(k):
+        for a, b, fs in iv:
+            if a - 1e-9 <= t[k] < b - 1e-9:
+                return fs if fs is not None else True
+        return None
+
+    tol, vmin = proc.bead_tolerance_pct, proc.min_speed_pct
+    for i, j in (spans(g & (bdev > tol)) if report else []):
+        k = i + int(np.argmax(bdev[i:j + 1]))
+        st = steps[int(traj.leg[k])]
+        fs = active(k)
+        r = ratio[k] * 100 if np.isfinite(ratio[k]) else 0.0
+        at = f"t {t[i]:.3f}-{t[j]:.3f} s, TCP speed {v[k] / MM:.1f} mm/s"
+        if fs is None:
+            first = steps[int(traj.leg[i])]
+            out.append(Violation("bead", first.file, first.line, first.label,
+                                 f"no flow signal {proc.flow_signal.name} while the gun is open", bdev[k], tol, "%",
+                                 float(t[k]), f"{at}; the dosing signal is not switched on (ANOUT ON / TriggSpeed "
+                                 "deleted?)"))
+        elif isinstance(fs, FlowSwitch) and u_cell[k] > 0 and abs(u[k] / u_cell[k] - 1.0) * 100.0 > tol / 2:
+            out.append(Violation("bead", fs.file, fs.line, fs.signal or proc.flow_signal.name,
+                                 f"bead {r:.1f} % of nominal: the flow signal written is "
+                                 f"{u[k] / u_cell[k] * 100:.1f} % of the cell's dosing", bdev[k], tol, "%", float(t[k]),
+                                 f"{at}; written: {fs.mode}, factor {fs.factor:g} per m/s, offset {fs.offset:g}, lead "
+                                 f"{fs.lead_s * 1000:g} ms; the cell: factor {cell.factor:g} per m/s, lead "
+                                 f"{cell.lead_s * 1000:g} ms"))
+        else:
+            ptp = " (gun open during a PTP)" if st.kind == "ptp" else ""
+            out.append(Violation("bead", st.file, st.line, st.label, f"bead {r:.1f} % of nominal{ptp}", bdev[k], tol, "%",
+                                 float(t[k]), f"{at}, process {vref[k] / MM:g} mm/s, dosing lag "
+                                 f"{proc.dosing_lag_ms:g} ms"))
+    for i, j in (spans(g & (slow < vmin)) if report else []):
+        k = i + int(np.argmin(slow[i:j + 1]))
+        st = steps[int(traj.leg[k])]
+        ptp = " (gun open during a PTP)" if st.kind == "ptp" else ""
+        out.append(Violation("slow", st.file, st.line, st.label,
+                             f"TCP speed {v[k] / MM:.1f} mm/s is {slow[k]:.0f} % of the process speed "
+                             f"{vref[k] / MM:g} mm/s, below min_speed_pct{ptp}", slow[k], vmin, "%", float(t[k]),
+                             f"t {t[i]:.3f}-{t[j]:.3f} s"))
+    return {"violations": out,
+            "deviation": ({"mean": round(float(bdev[gi].mean()), 4), "max": round(float(bdev[gi].max()), 4)}
+                          if len(gi) else None),
+            "min_speed_pct": round(float(slow[gi].min()), 3) if len(gi) else None,
+            "flow": {"source": source, "switches": len(image.flows),
+                     "on_s": [round(a, 4) for a, _, _ in iv], "off_s": [round(b, 4) for _, b, _ in iv]}}
