@@ -7,7 +7,7 @@ import json
 import numpy as np
 import yaml
 
-from conftest import run_cli
+from conftest import run_cli, write_plate, write_seam
 from seamgen.plan.stage import plan
 from seamgen.workcell import load_workcell
 
@@ -115,3 +115,21 @@ def test_plan_metrics_report_the_feasible_speed_per_seam(plate_cell):
     assert seam["feasible_speed_mm_s"] > 0 and seam["feasible_speed_raw_mm_s"] > 0
     assert seam["feasible_limit"]["limit"] in ("velocity", "acceleration", "jerk")
     assert 0 <= seam["feasible_limit"]["at_seam_mm"] <= seam["length_mm"] + 1e-6
+
+
+def test_search_may_slow_down_where_the_dosing_follows_the_speed(tmp_path, capsys):
+    """1.5 m/s is beyond the joints on a plate arc: with constant dosing search refuses it,
+    with speed-proportional dosing it plans the arc at down to min_speed_pct."""
+    write_plate(tmp_path / "body.stl")
+    t = np.linspace(0, np.pi, 61)
+    write_seam(tmp_path / "seam.csv", [(150 * np.cos(a), 120 * np.sin(a) - 60, 0.0) for a in t])
+    codes = {}
+    for name, extra in (("constant", "dosing: constant, "), ("proportional", "min_speed_pct: 20, ")):
+        (tmp_path / f"{name}.yaml").write_text(
+            "robot: kr16\nbody: {mesh: body.stl, units: mm, xyz_mm: [900, 0, 400]}\n"
+            f"process: {{speed_mm_s: 1500, {extra}flow_signal: {{full_scale_mm_s: 2000}}}}\nseams: [{{file: seam.csv}}]\n")
+        code, out, err = run_cli(["plan", "--cell", tmp_path / f"{name}.yaml", "--planner", "search",
+                                  "--out", tmp_path / name], capsys)
+        codes[name] = (code, err)
+    assert codes["constant"][0] == 1 and "no joint-continuous way" in codes["constant"][1]
+    assert codes["proportional"][0] == 0, codes["proportional"][1]

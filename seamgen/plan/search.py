@@ -6,7 +6,9 @@ collide, leave the limits or come near the wrist singularity, and pick the path 
 Branches are tracked by warm-started IK from each solution of a multi-seed IK, re-seeded
 every `RESEED_M` of seam so branches that open up later are found too. A transition between
 samples is allowed only if every joint can make it at the process speed within its velocity
-limit, and the nozzle rotation changes by at most one step."""
+limit, and the nozzle rotation changes by at most one step. When no path holds the process
+speed and the dosing follows the speed, the DP runs again allowing min_speed_pct of it (the
+check then slows down where it must)."""
 
 from __future__ import annotations
 
@@ -235,19 +237,42 @@ def plan_search(wc, scene, max_rounds: int = 5) -> list[LegPlan]:
         if wc.cell.planner.smoothness_weight > 0:
             smooth = Smoothness(np.asarray(leg.s, float), np.asarray(leg.speed, float), limits.acceleration,
                                 limits.jerk, wc.cell.planner.smoothness_weight)
-        reason, path = "", None
-        for _ in range(max_rounds):
-            path, m_fail = _dp(Q, valid, kidx, step_max, chain.robot.velocity, wc.home, n_circle, smooth)
-            if path is None:
-                reason = _explain(code, m_fail, leg.s, bool(valid[m_fail].any()))
-                break
-            q = Q[np.arange(len(path)), path]
-            hits = [m for m in range(len(q)) if scene.self_collisions(q[m])]
-            if not hits:
-                break
-            valid[hits, path[hits]] = False
-            code[hits, path[hits]] = 3
-            path = None
-            reason = f"sample {hits[0]}: only self-colliding paths found"
-        out.append(LegPlan(leg.id, None if path is None else Q[np.arange(len(path)), path], reason))
+        path, reason, stuck = _dp_rounds(scene, Q, valid, code, kidx, step_max, chain.robot.velocity, wc.home,
+                                         n_circle, smooth, leg.s, max_rounds)
+        slowest = _slowest_share(wc.cell.process)
+        if path is None and stuck and slowest < 1.0:
+            # the dosing follows the speed: a stretch the joints cannot take at the process
+            # speed may be taken slower (check times it), down to min_speed_pct
+            path, _, _ = _dp_rounds(scene, Q, valid, code, kidx, step_max / slowest, chain.robot.velocity, wc.home,
+                                    n_circle, smooth, leg.s, max_rounds)
+        out.append(LegPlan(leg.id, None if path is None else Q[np.arange(len(path)), path], "" if path is not None else reason))
     return out
+
+
+def _slowest_share(process) -> float:
+    """The lowest speed the seam may be taken at, as a share of the process speed: 1 with
+    constant dosing (the bead is right only at the process speed)."""
+    if process.dosing != "speed_proportional" or process.min_speed_pct <= 0:
+        return 1.0
+    return min(1.0, process.min_speed_pct / 100.0)
+
+
+def _dp_rounds(scene, Q, valid, code, kidx, step_max, velocity, home, n_circle, smooth, s, max_rounds):
+    """The DP, re-run with self-colliding nodes removed until a path is clear. Returns
+    (node per sample or None, reason, stuck: the DP found nodes but no joint-continuous way
+    between them)."""
+    valid, code = valid.copy(), code.copy()
+    reason, path = "", None
+    for _ in range(max_rounds):
+        path, m_fail = _dp(Q, valid, kidx, step_max, velocity, home, n_circle, smooth)
+        if path is None:
+            stuck = bool(valid[m_fail].any())
+            return None, _explain(code, m_fail, s, stuck), stuck
+        q = Q[np.arange(len(path)), path]
+        hits = [m for m in range(len(q)) if scene.self_collisions(q[m])]
+        if not hits:
+            return path, "", False
+        valid[hits, path[hits]] = False
+        code[hits, path[hits]] = 3
+        reason = f"sample {hits[0]}: only self-colliding paths found"
+    return None, reason, False
