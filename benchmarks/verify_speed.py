@@ -33,7 +33,7 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 from programs import checked_run  # noqa: E402
 
 OUT = ROOT / "benchmarks" / "results" / "verify_speed.json"
-CELLS = ("door_inner", "wheel_arch", "roof_ditch")
+CELLS = ("door_inner", "wheel_arch", "roof_ditch", "sill_step", "hem_corner")
 FAST_MOTION = ("motion: {limit_scale: 0.1, acceleration_deg_s2: [3120, 3120, 3120, 6600, 6600, 12300], "
                "jerk_deg_s3: [31200, 31200, 31200, 66000, 66000, 123000]}\n")
 

@@ -18,7 +18,7 @@ from conftest import export_to, run_cli
 
 from seamgen.program import FORMATS, MODULES
 from seamgen.program.fmt import matrix_from_abc
-from seamgen.program.image import GunSwitch, ProgramImage, Step
+from seamgen.program.image import FlowSwitch, GunSwitch, ProgramImage, Step
 from seamgen.program.motionlist import Ptp, build_motion_list
 
 LIN_LINE = re.compile(r"^LIN (X\w+)\b.*;\s*(\w+)", re.M)
@@ -86,7 +86,7 @@ def image_from_motion_list(ml) -> ProgramImage:
     """The ProgramImage a parser should make of the KRL export of `ml` (one line per step
     in a fictitious PROG.src): PTP home, per seam its PTPs and LINs, PTP home."""
     vs = ml.vel_ptp_pct / 100.0
-    steps, guns = [], []
+    steps, guns, flows = [], [], []
 
     def add(**kw):
         steps.append(Step(file="PROG.src", line=len(steps) + 1, **kw))
@@ -104,10 +104,16 @@ def image_from_motion_list(ml) -> ProgramImage:
                 add(kind="lin", pose=m.pose, speed_m_s=m.speed_m_s, approx_m=m.approx_m, label=f"XP{n}")
         for g in sp.guns:
             guns.append(GunSwitch("PROG.src", 0, g.on, first + g.move, g.delay_ms / 1000.0))
+        if sp.flow is not None and ml.dosing is not None:  # the dosing signal around the pass
+            d = ml.dosing
+            flows.append(FlowSwitch("PROG.src", 0, True, first + sp.flow[0], d.signal, d.output, d.mode, d.factor,
+                                    d.offset, d.lead_s, d.minimum, d.maximum))
+            flows.append(FlowSwitch("PROG.src", 0, False, first + sp.flow[1] + 1, d.signal))
     for n, m in enumerate(ml.final):
         add(kind="ptp", q=m.q, vel_scale=vs, label=f"XVH{n}")
     add(kind="ptp", q=ml.home.copy(), vel_scale=vs, label="XHOME")
-    return ProgramImage("krl", ml.tool.T.copy(), ml.base.T.copy(), ml.robroot.T.copy(), "kuka", tuple(steps), tuple(guns))
+    return ProgramImage("krl", ml.tool.T.copy(), ml.base.T.copy(), ml.robroot.T.copy(), "kuka", tuple(steps), tuple(guns),
+                        tuple(flows))
 
 
 def reader_or_skip(fmt: str):
@@ -687,12 +693,11 @@ def anout_on_line(src: Path) -> int:
     return next(n for n, ln in enumerate(src.read_text().splitlines(), 1) if ANOUT_ON.match(ln))
 
 
-def flows_or_skip(prog: Path):
+def flows_of(prog: Path):
     from seamgen.verify.read import load_program
 
     image = load_program(prog)[3]
-    if not image.flows:
-        pytest.skip("the KRL parser does not fill ProgramImage.flows yet")
+    assert image.flows, f"{prog}: the parser found no flow switch"
     return image
 
 
@@ -701,7 +706,7 @@ def test_halved_flow_factor_is_named_at_the_anout_line(door_krl, tmp_path, capsy
     naming the ANOUT ON line."""
     prog = copy_program(door_krl, tmp_path / "half-factor")
     src = prog / "SEAM_SEAM1.src"
-    flows_or_skip(prog)
+    flows_of(prog)
     text = src.read_text()
     m = ANOUT_ON.search(text)
     assert m and float(m.group(1)) == 4.0
@@ -713,7 +718,7 @@ def test_halved_flow_factor_is_named_at_the_anout_line(door_krl, tmp_path, capsy
     assert first.startswith(f"SEAM_SEAM1.src:{line}: SEAL_FLOW: bead 50.0 % of nominal: the flow signal written is "
                             "50.0 % of the cell's dosing (50"), first
     rep = json.loads((prog / "verify.json").read_text())
-    assert 49.0 < rep["metrics"]["bead_deviation_pct"]["max"] <= 100.0 and rep["metrics"]["flow"]["source"] == "program"
+    assert 49.0 < rep["metrics"]["bead_deviation_pct"]["max"] <= 100.0 and rep["metrics"]["flow"]["switches"] == 2
 
 
 def test_deleted_anout_on_is_no_flow(door_krl, tmp_path, capsys):
@@ -722,7 +727,7 @@ def test_deleted_anout_on_is_no_flow(door_krl, tmp_path, capsys):
 
     prog = copy_program(door_krl, tmp_path / "no-anout")
     src = prog / "SEAM_SEAM1.src"
-    flows_or_skip(prog)
+    flows_of(prog)
     line = anout_on_line(src)
     src.write_text("\n".join(ln for n, ln in enumerate(src.read_text().split("\n"), 1) if n != line))
     res = verify_program(prog, write=False)
@@ -733,6 +738,29 @@ def test_deleted_anout_on_is_no_flow(door_krl, tmp_path, capsys):
     first = violation_lines(err)[0]
     assert first.startswith(f"{first_on.file}:{first_on.line}: {first_on.label}: no flow signal SEAL_FLOW while the "
                             "gun is open (100 % vs 5 %)"), first
+
+
+def test_deleted_triggspeed_is_no_flow(door_run, tmp_path, capsys):
+    """A RAPID program without its TriggSpeed on: no flow while the gun is open, exit 1 naming
+    the first gun-on motion; the program as exported passes."""
+    prog = export_to(door_run, "rapid", tmp_path / "rapid")
+    assert flows_of(prog).flows[0].on
+    code, _, err = verify(prog, capsys)
+    assert code == 0, err
+    mod = next(prog.glob("*.mod"))
+    lines = mod.read_text().split("\n")
+    on = [n for n, ln in enumerate(lines) if ln.strip().startswith("TriggSpeed") and "\\Start" in ln]
+    assert len(on) == 1
+    # the TriggSpeed gone, and its TriggL a plain MoveL: TriggL p,v,trigg,z,tool -> MoveL p,v,z,tool
+    head, args = lines[on[0] + 1].split("TriggL ", 1)
+    a = args.split(",")
+    assert a[2].endswith("_FLOW_ON")
+    lines[on[0] + 1] = head + "MoveL " + ",".join(a[:2] + a[3:])
+    mod.write_text("\n".join(ln for n, ln in enumerate(lines) if n != on[0]))
+    (prog / "verify.json").unlink(missing_ok=True)
+    code, _, err = verify(prog, capsys)
+    assert code == 1 and err.startswith("quality gates failed: bead"), err
+    assert "no flow signal SEAL_FLOW while the gun is open" in violation_lines(err)[0], err
 
 
 def test_unchanged_export_keeps_its_figures(door_krl):

@@ -111,11 +111,21 @@ def simulate(dosing: Dosing, t: np.ndarray, v: np.ndarray, signal_on: np.ndarray
     while `signal_on` (K,) is True (off: u = 0), v_ref (K,) is the process speed where the
     bead is judged (NaN elsewhere)."""
     t, v = np.asarray(t, float), np.asarray(v, float)
-    ahead = np.interp(t + dosing.lead_s, t, v) if len(t) else v  # past the end: the last speed
-    u = np.where(np.asarray(signal_on, bool), dosing.command(ahead), 0.0)
-    q = first_order_lag(t, u, dosing.lag_s)
-    v_ref = np.asarray(v_ref, float)
+    u = np.where(np.asarray(signal_on, bool), dosing.command(ahead_of(t, v, dosing.lead_s)), 0.0)
+    return laid(t, u, v, v_ref, dosing, dosing.lag_s)
+
+
+def ahead_of(t: np.ndarray, v: np.ndarray, lead_s: float) -> np.ndarray:
+    """v(t + lead), the speed a signal written `lead` early follows (past the end: the last)."""
+    return np.interp(t + lead_s, t, v) if len(t) else v
+
+
+def laid(t: np.ndarray, u: np.ndarray, v: np.ndarray, v_ref: np.ndarray, nominal: Dosing, lag_s: float) -> BeadProfile:
+    """The bead of a commanded signal u (K,): delivered through the unit's lag, over the TCP
+    speed v, against the nominal bead of `nominal` at v_ref (NaN: not judged)."""
+    q = first_order_lag(t, u, lag_s)
+    v, v_ref = np.asarray(v, float), np.asarray(v_ref, float)
     with np.errstate(invalid="ignore", divide="ignore"):
-        ratio = np.where(v > V_EPS, q / np.maximum(v, V_EPS) / dosing.nominal(np.nan_to_num(v_ref, nan=1.0)), np.nan)
+        ratio = np.where(v > V_EPS, q / np.maximum(v, V_EPS) / nominal.nominal(np.nan_to_num(v_ref, nan=1.0)), np.nan)
     ratio = np.where(np.isfinite(v_ref), ratio, np.nan)
     return BeadProfile(u=u, flow=q, ratio=ratio, deviation_pct=np.abs(ratio - 1.0) * 100.0)

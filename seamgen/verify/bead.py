@@ -8,9 +8,8 @@ checked run's.
   speed. The dosing unit's lag is the *cell's* (`process.dosing_lag_ms`: the physical unit,
   not something a program states); the nominal bead is the *cell's* dosing at the process
   speed (Dosing.from_process), so a program whose factor is halved lays half the bead.
-* A program without any flow switch (a parser that does not read them yet): the signal is
-  assumed as `seamgen check` assumes it (the cell's dosing, on over each run of LINs around
-  an open gun); the metrics say so ("flow": "cell").
+* A program without any flow switch lays no bead: every gun-on stretch is a 'bead'
+  violation named at its first motion.
 * Speed agreement (`speed_agreement`): |v_program - v_checked| / v_checked at equal TCP arc
   length from the gun-on instant of each bead, over the gun-on part."""
 
@@ -19,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from seamgen.bead import Dosing
-from seamgen.bead.model import V_EPS, first_order_lag
+from seamgen.bead.model import ahead_of, laid
 from seamgen.program.image import FlowSwitch, ProgramImage
 from seamgen.units import MM
 
@@ -54,43 +53,19 @@ def flow_intervals(image: ProgramImage, ref: np.ndarray, t_end: float, signal: s
     return out
 
 
-def assumed_intervals(traj) -> list[tuple[float, float, None]]:
-    """Without flow switches: the signal on over every run of LIN legs that opens the gun."""
-    out, a = [], None
-    for i, kind in enumerate(traj.leg_kinds):
-        if kind == "lin" and a is None:
-            a = i
-        if a is not None and (kind != "lin" or i == len(traj.leg_kinds) - 1):
-            b = i if kind == "lin" else i - 1
-            if any(r == "seal" for r in traj.leg_roles[a:b + 1]):
-                out.append((float(traj.leg_t[a, 0]), float(traj.leg_t[b, 1]), None))
-            a = None
-    return out
-
-
 def program_bead(image: ProgramImage, wc, traj, ref: np.ndarray, v: np.ndarray, v_ref: np.ndarray):
     """The bead of the interpreted program. v (K,): TCP speed; v_ref (K,): process speed at
-    the gun-on samples (NaN elsewhere). Returns (u, flow, ratio (NaN where not judged),
-    intervals [(t_on, t_off, FlowSwitch | None)], source 'program' | 'cell')."""
+    the gun-on samples (NaN elsewhere). Returns (BeadProfile, intervals [(t_on, t_off,
+    FlowSwitch)]). A program without flow switches lays no bead."""
     proc = wc.cell.process
-    cell = Dosing.from_process(proc)
     t = traj.t
-    if image.flows:
-        iv, source = flow_intervals(image, ref, float(t[-1]), proc.flow_signal.name), "program"
-    else:
-        iv, source = assumed_intervals(traj), "cell"
+    iv = flow_intervals(image, ref, float(t[-1]), proc.flow_signal.name)
     u = np.zeros(len(t))
     for a, b, fs in iv:
-        d = cell if fs is None else switch_dosing(fs, proc)
+        d = switch_dosing(fs, proc)
         m = (t >= a - 1e-9) & (t < b - 1e-9)
-        ahead = np.interp(t[m] + d.lead_s, t, v, right=0.0)
-        u[m] = d.command(ahead)
-    q = first_order_lag(t, u, proc.dosing_lag_ms / 1000.0)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        nominal = cell.nominal(np.nan_to_num(v_ref, nan=1.0))
-        ratio = np.where(v > V_EPS, q / np.maximum(v, V_EPS) / nominal, np.nan)
-    ratio = np.where(np.isfinite(v_ref), ratio, np.nan)
-    return u, q, ratio, iv, source
+        u[m] = d.command(ahead_of(t, v, d.lead_s)[m])
+    return laid(t, u, v, v_ref, Dosing.from_process(proc), proc.dosing_lag_ms / 1000.0), iv
 
 
 def _along(traj, v_at) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -149,18 +124,19 @@ def bead_violations(image: ProgramImage, wc, traj, ref: np.ndarray, v: np.ndarra
     cell = Dosing.from_process(proc)
     g = traj.gun
     gi = np.flatnonzero(g)
-    u, _, ratio, iv, source = program_bead(image, wc, traj, ref, v, np.where(g, vref, np.nan))
-    bdev = np.where(g, np.nan_to_num(np.abs(ratio - 1.0) * 100.0, nan=100.0), 0.0)
+    bead, iv = program_bead(image, wc, traj, ref, v, np.where(g, vref, np.nan))
+    u, ratio = bead.u, bead.ratio
+    bdev = np.where(g, np.nan_to_num(bead.deviation_pct, nan=100.0), 0.0)
     slow = np.where(g, v / vref * 100.0, 100.0)
     t = traj.t
-    u_cell = cell.command(np.interp(t + cell.lead_s, t, v, right=0.0))
+    u_cell = cell.command(ahead_of(t, v, cell.lead_s))
     steps = image.steps
     out: list[Violation] = []
 
     def active(k):
         for a, b, fs in iv:
             if a - 1e-9 <= t[k] < b - 1e-9:
-                return fs if fs is not None else True
+                return fs
         return None
 
     tol, vmin = proc.bead_tolerance_pct, proc.min_speed_pct
@@ -176,7 +152,7 @@ def bead_violations(image: ProgramImage, wc, traj, ref: np.ndarray, v: np.ndarra
                                  f"no flow signal {proc.flow_signal.name} while the gun is open", bdev[k], tol, "%",
                                  float(t[k]), f"{at}; the dosing signal is not switched on (ANOUT ON / TriggSpeed "
                                  "deleted?)"))
-        elif isinstance(fs, FlowSwitch) and u_cell[k] > 0 and abs(u[k] / u_cell[k] - 1.0) * 100.0 > tol / 2:
+        elif u_cell[k] > 0 and abs(u[k] / u_cell[k] - 1.0) * 100.0 > tol / 2:
             out.append(Violation("bead", fs.file, fs.line, fs.signal or proc.flow_signal.name,
                                  f"bead {r:.1f} % of nominal: the flow signal written is "
                                  f"{u[k] / u_cell[k] * 100:.1f} % of the cell's dosing", bdev[k], tol, "%", float(t[k]),
@@ -200,5 +176,5 @@ def bead_violations(image: ProgramImage, wc, traj, ref: np.ndarray, v: np.ndarra
             "deviation": ({"mean": round(float(bdev[gi].mean()), 4), "max": round(float(bdev[gi].max()), 4)}
                           if len(gi) else None),
             "min_speed_pct": round(float(slow[gi].min()), 3) if len(gi) else None,
-            "flow": {"source": source, "switches": len(image.flows),
+            "flow": {"switches": len(image.flows),
                      "on_s": [round(a, 4) for a, _, _ in iv], "off_s": [round(b, 4) for _, b, _ in iv]}}
