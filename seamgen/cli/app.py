@@ -10,13 +10,13 @@ import sys
 
 import typer
 
-from seamgen.cli import check, export, learn, place, plan, regress, report, robots, verify
+from seamgen.cli import check, export, learn, place, plan, regress, report, robots, tune, verify
 from seamgen.cli.show import line
 from seamgen.errors import SeamgenError
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, help="Brown-field sealing programs from a car-body mesh and seam polylines.")
 for _command in (robots.robots, place.place, plan.plan, learn.learn, check.check, export.export, verify.verify,
-                 report.report, regress.regress):
+                 report.report, regress.regress, tune.tune):
     app.command()(_command)
 
 # what a SeamgenError of exit code 1 (a failed gate, e.g. a MotionError) is called on stderr

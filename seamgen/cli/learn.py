@@ -17,9 +17,11 @@ class ActionName(str, Enum):
     cartesian = "cartesian"
 
 
-def learn_config(config: Optional[Path], timesteps, envs, seed, action, eval_every, checkpoint_every):
+def learn_config(config: Optional[Path], timesteps, envs, seed, action, eval_every, checkpoint_every,
+                 profile: Optional[Path] = None):
     """TrainConfig from an optional YAML file (same keys as seamgen.rl.config.TrainConfig),
-    then the command-line options on top."""
+    then an optional profile (e.g. `seamgen tune`'s best.yaml) on top of it, then the
+    command-line options on top of both."""
     import yaml
     from pydantic import ValidationError
 
@@ -32,6 +34,10 @@ def learn_config(config: Optional[Path], timesteps, envs, seed, action, eval_eve
             data = yaml.safe_load(config.read_text()) or {}
         except (OSError, yaml.YAMLError) as e:
             raise CellError(f"cannot read the learn config: {e}", config) from None
+    if profile is not None:
+        from seamgen.tune.profile import load_profile, merge
+
+        data = merge(data, load_profile(profile))
     top = {"timesteps": timesteps, "seed": seed, "eval_every": eval_every, "checkpoint_every": checkpoint_every}
     data.update({k: v for k, v in top.items() if v is not None})
     if envs is not None:
@@ -42,7 +48,8 @@ def learn_config(config: Optional[Path], timesteps, envs, seed, action, eval_eve
         return TrainConfig.model_validate(data)
     except ValidationError as e:
         err0 = e.errors()[0]
-        raise CellError(f"{'.'.join(str(x) for x in err0['loc'])}: {err0['msg']}", config or "options") from None
+        where = config or (profile if profile is not None else "options")
+        raise CellError(f"{'.'.join(str(x) for x in err0['loc'])}: {err0['msg']}", where) from None
 
 
 def learn(
@@ -60,6 +67,7 @@ def learn(
     action: Optional[ActionName] = typer.Option(None, "--action", help="Action space (default residual)"),
     out_dir: Optional[Path] = typer.Option(None, "--out", help="Run folder (default: seamgen-runs/<time>-ppo)"),
     config: Optional[Path] = typer.Option(None, "--config", help="YAML with training settings (seamgen.rl.config.TrainConfig keys)"),
+    profile: Optional[Path] = typer.Option(None, "--profile", help="Settings laid over --config, e.g. `seamgen tune`'s best.yaml"),
     eval_every: Optional[int] = typer.Option(None, "--eval-every", min=1, help="Steps between evaluations (default 8192)"),
     checkpoint_every: Optional[int] = typer.Option(None, "--checkpoint-every", min=1, help="Steps between checkpoints (default 8192)"),
     tensorboard: Optional[Path] = typer.Option(None, "--tensorboard", help="Write TensorBoard logs to this folder"),
@@ -80,11 +88,12 @@ def learn(
     if resume and init_from is not None:
         raise typer.BadParameter("--resume continues its own checkpoint: drop --init-from")
     if load is not None:
-        given = [n for n, v in (("--action", action), ("--config", config), ("--timesteps", timesteps), ("--envs", envs),
+        given = [n for n, v in (("--action", action), ("--config", config), ("--profile", profile),
+                                ("--timesteps", timesteps), ("--envs", envs),
                                 ("--eval-every", eval_every), ("--checkpoint-every", checkpoint_every)) if v is not None]
         if given:
             raise typer.BadParameter(f"--load rolls out the policy with the settings it was trained with: drop {', '.join(given)}")
-    cfg = learn_config(config, timesteps, envs, seed, action, eval_every, checkpoint_every)
+    cfg = learn_config(config, timesteps, envs, seed, action, eval_every, checkpoint_every, profile)
     wc = load_workcell(body, seam, cell, robot)
     run = out_dir or new_run_path("ppo")
     ckpt = checkpoint_dir(run, out_dir is not None, wc, cfg)

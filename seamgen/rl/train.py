@@ -31,6 +31,9 @@ MODEL, VECNORM = "model.zip", "vecnormalize.pkl"
 PROGRESS_EVERY = 512  # steps between progress reports
 
 Progress = Callable[[int, int, str], None]  # (steps done, steps total, status text)
+# called after every periodic evaluation with its history record and the training wall
+# seconds so far (seamgen tune's pruner); an exception it raises ends the training
+EvalHook = Callable[[dict, float], None]
 
 
 @dataclass
@@ -160,9 +163,10 @@ def _callback(trainer: "_Trainer"):
 
 
 class _Trainer:
-    def __init__(self, cfg: TrainConfig, ckpt_dir: Path, eval_env, vecnorm, progress: Progress | None):
+    def __init__(self, cfg: TrainConfig, ckpt_dir: Path, eval_env, vecnorm, progress: Progress | None,
+                 on_eval: EvalHook | None = None):
         self.cfg, self.ckpt_dir, self.eval_env, self.vecnorm = cfg, ckpt_dir, eval_env, vecnorm
-        self.progress = progress
+        self.progress, self.on_eval = progress, on_eval
         self.history: list[dict] = []
         self.best: dict = {}
         self.last_eval = self.last_ckpt = self.last_report = 0
@@ -195,6 +199,8 @@ class _Trainer:
                        f"axis {rec['axis_max_deg']:.2f}°, clear {rec['min_clearance_mm']:.1f} mm"
                        + ("" if rec["complete"] else f", {'/'.join(rec['failures'])}"))
         self.report(n)
+        if self.on_eval is not None:
+            self.on_eval(rec, self.wall())
 
     def checkpoint(self, model) -> None:
         n = int(model.num_timesteps)
@@ -213,10 +219,11 @@ class _Trainer:
 
 
 def train(wc, scene, starts, cfg: TrainConfig, ckpt_dir: Path, resume: bool = False, init_from=None,
-          progress: Progress | None = None, tensorboard: str | Path | None = None) -> TrainResult:
+          progress: Progress | None = None, tensorboard: str | Path | None = None,
+          on_eval: EvalHook | None = None) -> TrainResult:
     """Train PPO on the workcell's legs. resume: continue from ckpt_dir's last checkpoint
     (its settings win); init_from: a Bundle whose weights and observation statistics
-    start this run (brown-field warm start)."""
+    start this run (brown-field warm start); on_eval: see EvalHook."""
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecNormalize
@@ -256,7 +263,7 @@ def train(wc, scene, starts, cfg: TrainConfig, ckpt_dir: Path, resume: bool = Fa
                 model.set_parameters(str(init_from.model_path), exact_match=True, device="cpu")
             except Exception as e:
                 raise PolicyError(f"cannot warm-start from this policy: {type(e).__name__}: {e}", init_from.path) from None
-    trainer = _Trainer(cfg, ckpt_dir, eval_env, vecnorm, progress)
+    trainer = _Trainer(cfg, ckpt_dir, eval_env, vecnorm, progress, on_eval)
     resumed_from = None
     if state is not None:
         trainer.history, trainer.best = state["history"], state["best"]
