@@ -65,7 +65,7 @@ def bench(run: Path, out: Path) -> dict:
             "verify_failed_gates": [k for k, ok in v.gates.items() if not ok],
             "runs": m["speed_runs"], "check_bead_deviation_pct": chk.get("bead_deviation_pct"),
             "verify_bead_deviation_pct": m["bead_deviation_pct"], "check_min_speed_pct": chk.get("min_speed_pct"),
-            "verify_min_speed_pct": m["min_speed_pct"], "flow": m["flow"]["source"],
+            "verify_min_speed_pct": m["min_speed_pct"], "flow_switches": m["flow"]["switches"],
             "check_cycle_time_s": chk.get("cycle_time_s"), "verify_cycle_time_s": m["cycle_time_s"]}
 
 
