@@ -29,7 +29,7 @@ def make_cell(d, speed=100.0, extra=""):
         "robot: kr16\n"
         "body: {mesh: body.stl, units: mm, xyz_mm: [1000, 0, 500]}\n"
         "tool: {tcp_mm: [0, 0, 250]}\n"
-        f"process: {{speed_mm_s: {speed}}}\n"
+        f"process: {{speed_mm_s: {speed}, flow_signal: {{full_scale_mm_s: {max(250.0, 2 * speed)}}}}}\n"
         "seams: [{file: seam.csv}]\n" + extra)
     return load_workcell(None, None, d / "cell.yaml")
 
