@@ -17,11 +17,29 @@ class ActionName(str, Enum):
     cartesian = "cartesian"
 
 
+def parse_clip(value: Optional[str]) -> Optional[dict]:
+    """--clip: "fixed", "adaptive" or a fixed clip range (a number in (0, 1)) as ppo settings."""
+    if value is None:
+        return None
+    from seamgen.errors import SeamgenError
+
+    v = value.strip().lower()
+    if v in ("fixed", "adaptive"):
+        return {"clip_mode": v}
+    try:
+        x = float(v)
+    except ValueError:
+        x = float("nan")
+    if not 0 < x < 1:
+        raise SeamgenError(f"--clip: expected fixed, adaptive or a clip range in (0, 1), got {value!r}")
+    return {"clip_mode": "fixed", "clip_range": x}
+
+
 def learn_config(config: Optional[Path], timesteps, envs, seed, action, eval_every, checkpoint_every,
-                 profile: Optional[Path] = None):
+                 profile: Optional[Path] = None, clip: Optional[dict] = None):
     """TrainConfig from an optional YAML file (same keys as seamgen.rl.config.TrainConfig),
     then an optional profile (e.g. `seamgen tune`'s best.yaml) on top of it, then the
-    command-line options on top of both."""
+    command-line options on top of both (clip: ppo settings from `parse_clip`)."""
     import yaml
     from pydantic import ValidationError
 
@@ -42,6 +60,8 @@ def learn_config(config: Optional[Path], timesteps, envs, seed, action, eval_eve
     data.update({k: v for k, v in top.items() if v is not None})
     if envs is not None:
         data["ppo"] = {**data.get("ppo", {}), "n_envs": envs}
+    if clip is not None:
+        data["ppo"] = {**data.get("ppo", {}), **clip}
     if action is not None:
         data["env"] = {**data.get("env", {}), "action": action.value}
     try:
@@ -71,6 +91,8 @@ def learn(
     eval_every: Optional[int] = typer.Option(None, "--eval-every", min=1, help="Steps between evaluations (default 8192)"),
     checkpoint_every: Optional[int] = typer.Option(None, "--checkpoint-every", min=1, help="Steps between checkpoints (default 8192)"),
     tensorboard: Optional[Path] = typer.Option(None, "--tensorboard", help="Write TensorBoard logs to this folder"),
+    clip: Optional[str] = typer.Option(None, "--clip", help="PPO clip range: fixed (default, 0.2), adaptive "
+                                       "(steered by the KL of each update) or a fixed value, e.g. 0.15"),
 ):
     """Train (or --load) the moving-target PPO agent and roll it out into the joint path;
     writes RUN/cell.yaml, trajectory.npz, metrics.json and policy/."""
@@ -90,10 +112,11 @@ def learn(
     if load is not None:
         given = [n for n, v in (("--action", action), ("--config", config), ("--profile", profile),
                                 ("--timesteps", timesteps), ("--envs", envs),
-                                ("--eval-every", eval_every), ("--checkpoint-every", checkpoint_every)) if v is not None]
+                                ("--eval-every", eval_every), ("--checkpoint-every", checkpoint_every),
+                                ("--clip", clip)) if v is not None]
         if given:
             raise typer.BadParameter(f"--load rolls out the policy with the settings it was trained with: drop {', '.join(given)}")
-    cfg = learn_config(config, timesteps, envs, seed, action, eval_every, checkpoint_every, profile)
+    cfg = learn_config(config, timesteps, envs, seed, action, eval_every, checkpoint_every, profile, parse_clip(clip))
     wc = load_workcell(body, seam, cell, robot)
     run = out_dir or new_run_path("ppo")
     ckpt = checkpoint_dir(run, out_dir is not None, wc, cfg)

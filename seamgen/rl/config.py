@@ -81,7 +81,11 @@ class PPOConfig(_Frozen):
     gae_lambda: float = 0.95
     learning_rate: float = 3e-4
     lr_final_fraction: float = 0.1  # annealed linearly to this fraction (a constant rate regressed)
-    clip_range: float = 0.2
+    clip_range: float = Field(0.2, gt=0)  # fixed: the clip range; adaptive: its start value
+    # adaptive: after each update the clip range is scaled ×1.5 / ÷1.5 when the approximate KL is
+    # below ½× / above 2× clip_target_kl, within 0.05-0.4 (seamgen.rl.aclip; docs/learn.md)
+    clip_mode: Literal["fixed", "adaptive"] = "fixed"
+    clip_target_kl: float = Field(0.01, gt=0)  # adaptive: the KL per update it steers to
     ent_coef: float = 0.0
     log_std_init: float = -1.0
     net_arch: tuple[int, ...] = (64, 64)

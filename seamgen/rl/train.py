@@ -48,6 +48,7 @@ class TrainResult:
     history: list[dict] = field(default_factory=list)
     resumed_from: Optional[int] = None
     init_from: Optional[str] = None
+    clip: Optional[dict] = None  # the clip range's mode, target and history (seamgen.rl.aclip.clip_summary)
 
     def figures(self) -> dict:
         """The `train` block of metrics.json and meta.json."""
@@ -55,6 +56,7 @@ class TrainResult:
                 "best_step": self.best.get("step"), "best_eval": {k: v for k, v in self.best.items() if k != "step"},
                 "eval_terms": [[h["step"], h.get("terms", {})] for h in self.history],
                 "resumed_from": self.resumed_from, "init_from": self.init_from,
+                **({"clip": self.clip} if self.clip is not None else {}),
                 "curve": [[h["step"], round(h["return"], 3), round(h["tracking_mean_mm"], 5), round(h["min_clearance_mm"], 2)]
                           for h in self.history]}
 
@@ -92,12 +94,15 @@ def make_eval_env(wc, scene, starts, cfg: TrainConfig):
 def _ppo_kwargs(cfg: TrainConfig) -> dict:
     from stable_baselines3.common.utils import LinearSchedule
 
+    from seamgen.rl.aclip import AdaptiveClip
+
     p = cfg.ppo
     arch = list(p.net_arch)
+    clip = AdaptiveClip(p.clip_range, p.clip_target_kl) if p.clip_mode == "adaptive" else p.clip_range
     return dict(
         learning_rate=LinearSchedule(p.learning_rate, p.learning_rate * p.lr_final_fraction, 1.0),
         n_steps=p.n_steps, batch_size=p.batch_size, n_epochs=p.n_epochs, gamma=p.gamma, gae_lambda=p.gae_lambda,
-        clip_range=p.clip_range, ent_coef=p.ent_coef, seed=cfg.seed, device="cpu", verbose=0,
+        clip_range=clip, ent_coef=p.ent_coef, seed=cfg.seed, device="cpu", verbose=0,
         policy_kwargs=dict(log_std_init=p.log_std_init, net_arch=dict(pi=arch, vf=arch)),
     )
 
@@ -228,6 +233,8 @@ def train(wc, scene, starts, cfg: TrainConfig, ckpt_dir: Path, resume: bool = Fa
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecNormalize
 
+    from seamgen.rl.aclip import AdaptiveClipPPO, clip_summary
+
     torch.set_num_threads(cfg.torch_threads)
     ckpt_dir = Path(ckpt_dir)
     ckpt_dir.mkdir(parents=True, exist_ok=True)
@@ -238,6 +245,7 @@ def train(wc, scene, starts, cfg: TrainConfig, ckpt_dir: Path, resume: bool = Fa
             raise PolicyError("nothing to resume: no checkpoint of this run", ckpt_dir)
         state = json.loads((last / STATE).read_text())
         cfg = TrainConfig.model_validate({**state["config"], "timesteps": max(cfg.timesteps, state["total"])})
+    algo = AdaptiveClipPPO if cfg.ppo.clip_mode == "adaptive" else PPO  # the adaptive clip steps after each update
     venv = make_venv(wc, scene, starts, cfg, cfg.ppo.n_envs)
     eval_env = make_eval_env(wc, scene, starts, cfg)
     tb = None
@@ -249,7 +257,7 @@ def train(wc, scene, starts, cfg: TrainConfig, ckpt_dir: Path, resume: bool = Fa
         tb = str(tensorboard)
     if state is not None:
         vecnorm = VecNormalize.load(str(last / VECNORM), venv)
-        model = PPO.load(str(last / MODEL), env=vecnorm, device="cpu", tensorboard_log=tb)
+        model = algo.load(str(last / MODEL), env=vecnorm, device="cpu", tensorboard_log=tb)
         venv.seed(cfg.seed + int(model.num_timesteps))
     else:
         if init_from is not None:
@@ -257,7 +265,7 @@ def train(wc, scene, starts, cfg: TrainConfig, ckpt_dir: Path, resume: bool = Fa
             vecnorm.training, vecnorm.norm_reward = True, True
         else:
             vecnorm = VecNormalize(venv, gamma=cfg.ppo.gamma, clip_obs=10.0)
-        model = PPO("MlpPolicy", vecnorm, tensorboard_log=tb, **_ppo_kwargs(cfg))
+        model = algo("MlpPolicy", vecnorm, tensorboard_log=tb, **_ppo_kwargs(cfg))
         if init_from is not None:
             try:
                 model.set_parameters(str(init_from.model_path), exact_match=True, device="cpu")
@@ -276,6 +284,7 @@ def train(wc, scene, starts, cfg: TrainConfig, ckpt_dir: Path, resume: bool = Fa
         model.learn(remaining, callback=_callback(trainer), reset_num_timesteps=state is None, tb_log_name="ppo")
     session = time.perf_counter() - t0
     steps = int(model.num_timesteps) - (resumed_from or 0)
+    clip = clip_summary(model, cfg.ppo.clip_range)
     venv.close()
     best_model = PPO.load(str(ckpt_dir / BEST / MODEL), device="cpu")
     import pickle
@@ -285,7 +294,7 @@ def train(wc, scene, starts, cfg: TrainConfig, ckpt_dir: Path, resume: bool = Fa
     best_vecnorm.training, best_vecnorm.norm_reward = False, False
     return TrainResult(best_model, best_vecnorm, ckpt_dir / BEST, int(model.num_timesteps), trainer.wall(),
                        steps / session if session > 0 else 0.0, trainer.best, trainer.history, resumed_from,
-                       str(init_from.path) if init_from is not None else None)
+                       str(init_from.path) if init_from is not None else None, clip)
 
 
 # -- learn: train or load, then roll out ---------------------------------------------------
