@@ -229,23 +229,44 @@ def path_feasible_speed(chain, s: np.ndarray, q: np.ndarray, limits: Limits) -> 
     return out
 
 
-def time_pass(chain, pas: CartesianPass, limits: Limits, dt: float) -> TimedPass:
-    t0 = time.perf_counter()
+@dataclass(frozen=True, eq=False)
+class _PassGrid:
+    """What time_pass and speed_margin both start from: the joint spline over the pass's TCP
+    arc length, its TOPP-RA grid, ||dp/ds||, the TCP-speed bound and the path-shape jerk
+    cap per gridpoint, the gun-on span, the box filter's first width and the guard band."""
+
+    path: toppra.SplineInterpolator
+    grid: np.ndarray
+    pnorm: np.ndarray
+    sd_tcp: np.ndarray
+    sd_jerk: np.ndarray
+    on: np.ndarray
+    near_off: np.ndarray  # in the guard band around the gun-on span, not in it: no jerk cap here
+    w: float
+
+
+def _pass_grid(chain, pas: CartesianPass, limits: Limits) -> _PassGrid:
     path = toppra.SplineInterpolator(pas.s, pas.q)
     L = float(pas.s[-1])
     grid = np.linspace(0.0, L, max(MIN_GRID, int(np.ceil(L / GRID_M))) + 1)
     qg, d1 = path(grid), path(grid, 1)
     Jp = chain.jacobian(qg)[:, :3, :]
     pnorm = np.linalg.norm(np.einsum("kij,kj->ki", Jp, d1), axis=1)  # ||dp/ds||, ~1
-    sd_tcp = pas.speed(grid) / np.maximum(pnorm, 1e-9)
-    sd_jerk = _jerk_speed_cap(path, grid, limits.jerk)
     on = (grid >= pas.s_on) & (grid <= pas.s_off)
     w = float(np.max(2 * limits.acceleration / limits.jerk))
     # the box filter spreads a change of speed over ±w/2 in time: keep the path-shape cap
     # out of a guard band around the seam, so no slow-down reaches into the gun-on span
     guard = float(pas.speed_v.max()) * w / 2 + GUARD_M
     near = (grid >= pas.s_on - guard) & (grid <= pas.s_off + guard)
-    sd_max = np.where(near & ~on, sd_tcp, np.minimum(sd_tcp, sd_jerk))
+    return _PassGrid(path, grid, pnorm, pas.speed(grid) / np.maximum(pnorm, 1e-9),
+                     _jerk_speed_cap(path, grid, limits.jerk), on, near & ~on, w)
+
+
+def time_pass(chain, pas: CartesianPass, limits: Limits, dt: float) -> TimedPass:
+    t0 = time.perf_counter()
+    pg = _pass_grid(chain, pas, limits)
+    path, grid, pnorm, sd_jerk, on, w = pg.path, pg.grid, pg.pnorm, pg.sd_jerk, pg.on, pg.w
+    sd_max = np.where(pg.near_off, pg.sd_tcp, np.minimum(pg.sd_tcp, sd_jerk))
     names = chain.robot.joint_names
     fv = fa = 1.0
     for rounds in range(1, MAX_ROUNDS + 1):
@@ -387,23 +408,13 @@ def speed_margin(chain, pas: CartesianPass, limits: Limits) -> tuple[float, floa
     speed the joint velocity |q'| ṡ <= v, the acceleration |q''| ṡ² <= a and, where
     time_pass applies it, the path-shape jerk cap allow) / (the bound). >= 1: the whole
     path can be run at the commanded speed. Returns (that ratio, path s where it is lowest)."""
-    path = toppra.SplineInterpolator(pas.s, pas.q)
-    L = float(pas.s[-1])
-    grid = np.linspace(0.0, L, max(MIN_GRID, int(np.ceil(L / GRID_M))) + 1)
-    qg, d1, d2 = path(grid), path(grid, 1), np.abs(path(grid, 2))
-    Jp = chain.jacobian(qg)[:, :3, :]
-    pnorm = np.linalg.norm(np.einsum("kij,kj->ki", Jp, d1), axis=1)
-    sd_tcp = pas.speed(grid) / np.maximum(pnorm, 1e-9)
-    sd_jerk = _jerk_speed_cap(path, grid, limits.jerk)
-    on = (grid >= pas.s_on) & (grid <= pas.s_off)
-    w = float(np.max(2 * limits.acceleration / limits.jerk))
-    guard = float(pas.speed_v.max()) * w / 2 + GUARD_M
-    near = (grid >= pas.s_on - guard) & (grid <= pas.s_off + guard)
+    pg = _pass_grid(chain, pas, limits)
+    d1, d2 = np.abs(pg.path(pg.grid, 1)), np.abs(pg.path(pg.grid, 2))
     with np.errstate(divide="ignore"):
-        sv = np.min(limits.velocity / np.abs(d1), axis=1)
+        sv = np.min(limits.velocity / d1, axis=1)
         sa = np.min(np.sqrt(limits.acceleration / d2), axis=1)
     sd_ok = np.minimum(sv, sa)
-    sd_ok = np.where(near & ~on, sd_ok, np.minimum(sd_ok, sd_jerk))
-    ratio = sd_ok / np.maximum(sd_tcp, 1e-12)
+    sd_ok = np.where(pg.near_off, sd_ok, np.minimum(sd_ok, pg.sd_jerk))
+    ratio = sd_ok / np.maximum(pg.sd_tcp, 1e-12)
     k = int(np.argmin(ratio))
-    return float(ratio[k]), float(grid[k])
+    return float(ratio[k]), float(pg.grid[k])
