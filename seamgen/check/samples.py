@@ -172,6 +172,7 @@ def check_samples(wc, traj: Trajectory, limits: Limits, timing: dict) -> tuple[d
     bead = bead_profile(wc, traj, v)
     bdev = np.where(g, np.nan_to_num(bead.deviation_pct, nan=100.0), 0.0)
     slow = np.where(g, v / np.where(g, traj.v_ref, 1.0) * 100, 100.0)
+
     def slow_text(k, val):
         i, j = next((a, b) for a, b in spans(g & (slow < proc.min_speed_pct)) if a <= k <= b)
         return (f"seam {seam_of(k)!r}: TCP speed down to {v[k] / MM:.1f} mm/s at s = {traj.seam_s[i] / MM:.0f}-"

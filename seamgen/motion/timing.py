@@ -217,16 +217,22 @@ def path_feasible_speed(chain, s: np.ndarray, q: np.ndarray, limits: Limits) -> 
     path-shape jerk cap as `time_pass` (which sees the seam inside its approach and
     retreat, so the spline differs near the seam ends). at_path_s is relative to s[0]."""
     s = np.asarray(s, float)
-    path = toppra.SplineInterpolator(s, np.asarray(q, float))
-    L = float(s[-1] - s[0])
-    grid = np.linspace(float(s[0]), float(s[-1]), max(MIN_GRID, int(np.ceil(L / GRID_M))) + 1)
-    Jp = chain.jacobian(path(grid))[:, :3, :]
-    pnorm = np.linalg.norm(np.einsum("kij,kj->ki", Jp, path(grid, 1)), axis=1)
-    sd_jerk = _jerk_speed_cap(path, grid, limits.jerk)
+    path, grid, pnorm, sd_jerk = _spline_grid(chain, s, q, limits.jerk)
     on = np.ones(len(grid), bool)
     out = feasible_speed(path, grid, on, pnorm, limits.velocity, limits.acceleration, chain.robot.joint_names, sd_jerk)
     out["at_path_s"] -= float(s[0])
     return out
+
+
+def _spline_grid(chain, s: np.ndarray, q: np.ndarray, jerk: np.ndarray):
+    """The cubic joint spline over TCP arc length s, its TOPP-RA grid (every GRID_M, at least
+    MIN_GRID intervals), ||dp/ds|| and the path-shape jerk cap on the grid."""
+    path = toppra.SplineInterpolator(s, np.asarray(q, float))
+    L = float(s[-1] - s[0])
+    grid = np.linspace(float(s[0]), float(s[-1]), max(MIN_GRID, int(np.ceil(L / GRID_M))) + 1)
+    Jp = chain.jacobian(path(grid))[:, :3, :]
+    pnorm = np.linalg.norm(np.einsum("kij,kj->ki", Jp, path(grid, 1)), axis=1)  # ||dp/ds||, ~1
+    return path, grid, pnorm, _jerk_speed_cap(path, grid, jerk)
 
 
 @dataclass(frozen=True, eq=False)
@@ -246,20 +252,14 @@ class _PassGrid:
 
 
 def _pass_grid(chain, pas: CartesianPass, limits: Limits) -> _PassGrid:
-    path = toppra.SplineInterpolator(pas.s, pas.q)
-    L = float(pas.s[-1])
-    grid = np.linspace(0.0, L, max(MIN_GRID, int(np.ceil(L / GRID_M))) + 1)
-    qg, d1 = path(grid), path(grid, 1)
-    Jp = chain.jacobian(qg)[:, :3, :]
-    pnorm = np.linalg.norm(np.einsum("kij,kj->ki", Jp, d1), axis=1)  # ||dp/ds||, ~1
+    path, grid, pnorm, sd_jerk = _spline_grid(chain, np.asarray(pas.s, float), pas.q, limits.jerk)  # pas.s[0] = 0
     on = (grid >= pas.s_on) & (grid <= pas.s_off)
     w = float(np.max(2 * limits.acceleration / limits.jerk))
     # the box filter spreads a change of speed over ±w/2 in time: keep the path-shape cap
     # out of a guard band around the seam, so no slow-down reaches into the gun-on span
     guard = float(pas.speed_v.max()) * w / 2 + GUARD_M
     near = (grid >= pas.s_on - guard) & (grid <= pas.s_off + guard)
-    return _PassGrid(path, grid, pnorm, pas.speed(grid) / np.maximum(pnorm, 1e-9),
-                     _jerk_speed_cap(path, grid, limits.jerk), on, near & ~on, w)
+    return _PassGrid(path, grid, pnorm, pas.speed(grid) / np.maximum(pnorm, 1e-9), sd_jerk, on, near & ~on, w)
 
 
 def time_pass(chain, pas: CartesianPass, limits: Limits, dt: float) -> TimedPass:

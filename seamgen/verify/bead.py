@@ -25,12 +25,10 @@ from seamgen.units import MM
 
 def switch_dosing(fs: FlowSwitch, process) -> Dosing:
     """The Dosing a flow switch writes, with the cell's lag (the dosing unit's)."""
-    lag = process.dosing_lag_ms / 1000.0
-    if fs.mode == "constant":
-        return Dosing(mode="constant", factor=0.0, offset=fs.offset, minimum=fs.minimum, maximum=fs.maximum,
-                      lag_s=lag, lead_s=fs.lead_s, signal=fs.signal, output=fs.output)
-    return Dosing(mode=fs.mode, factor=fs.factor, offset=fs.offset, minimum=fs.minimum, maximum=fs.maximum,
-                  lag_s=lag, lead_s=fs.lead_s, signal=fs.signal, output=fs.output)
+    constant = fs.mode == "constant"  # a constant signal is its offset (FlowSwitch)
+    return Dosing(mode=fs.mode, factor=0.0 if constant else fs.factor, offset=fs.offset, minimum=fs.minimum,
+                  maximum=fs.maximum, lag_s=process.dosing_lag_ms / 1000.0, lead_s=fs.lead_s, signal=fs.signal,
+                  output=fs.output)
 
 
 def flow_intervals(image: ProgramImage, ref: np.ndarray, t_end: float, signal: str = ""):

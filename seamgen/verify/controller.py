@@ -347,8 +347,10 @@ def interpret(image: ProgramImage, wc) -> Interpretation:
     old_events = gun_events(image, ref, end)
     tt, q, leg, src, arc_new, tmap, runs = retime(wc, pchain, steps, tt, q, leg, np.array(DS),
                                                  lambda x: gun_state(old_events, x))
+    events = old_events
     if any(r.retimed for r in runs):
         start, end, ref = (np.array([tmap(float(x)) for x in a]) for a in (start, end, ref))
+        events = gun_events(image, ref, end)
     old = src >= 0
     keep = np.maximum(src, 0)
     exact = np.array(EXACT)[keep] & old
@@ -359,7 +361,6 @@ def interpret(image: ProgramImage, wc) -> Interpretation:
         qd = np.where(exact[:, None], qd, np.gradient(q, tt, axis=0))
         qdd = np.where(exact[:, None], qdd, np.gradient(qd, tt, axis=0))
     # gun
-    events = gun_events(image, ref, end)
     gun = gun_state(events, tt)
     on_t, off_t = _switch_times(events, float(tt[-1]))
     roles: list[str] = []

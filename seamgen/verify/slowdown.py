@@ -6,14 +6,16 @@ limits `seamgen check` times with (seamgen.motion.timing.Limits.from_cell: joint
 acceleration and jerk x motion.limit_scale):
 
 * the path is the run's joint samples over the commanded TCP arc length s; the timing path
-  is the cubic spline through every sample `KNOT_M` (20 mm) apart. The program's polyline
-  (chords within a few tenths of a mm of the checked path, blended by less than a mm) has
-  corners the smooth checked path has not; through knots at the checked waypoint spacing
-  (5 mm) their third derivative makes the path-shape jerk cap 2-3x too strict (door_inner:
-  77 mm/s feasible vs check's 128), at 10 mm still wheel_arch's retreat LINs cannot be run
-  at 100 mm/s; at 20 mm every example program holds its speed, as it does in check. The
-  jerk cap is thus an approximation here; the velocity and acceleration bounds are not
-  sensitive to the knot spacing;
+  is the cubic spline through the samples at least `KNOT_M` (40 mm) apart. The program's
+  polyline (chords within a few tenths of a mm of the checked path, blended by less than a
+  mm) has corners the smooth checked path has not; through knots at the checked waypoint
+  spacing (5 mm) their third derivative makes the path-shape jerk cap 2-3x too strict
+  (door_inner: 77 mm/s feasible vs check's 128), at 10 mm still wheel_arch's retreat LINs
+  cannot be run at 100 mm/s; at the knot spacing used every example program holds its
+  speed, as it does in check, but the sill step and the hem corner hold it too where check
+  slows down (docs/benchmarks.md, "check vs verify speed agreement"). The jerk cap is thus
+  an approximation here; the velocity and acceleration bounds are not sensitive to the
+  knot spacing;
 * if the programmed speed is feasible at constant speed everywhere on it
   (seamgen.motion.timing.speed_margin >= 1 - HOLD_RTOL), the samples stay as they are
   (the controller holds $VEL.CP; the result is that of the plain interpretation);
@@ -35,7 +37,7 @@ import numpy as np
 from seamgen.units import MM
 
 HOLD_RTOL = 1e-3  # the programmed speed holds if the joints allow at least (1 - this) of it everywhere
-KNOT_M = 0.020  # timing knots every 20 mm of the run's path (module docstring)
+KNOT_M = 0.040  # timing knots every 40 mm of the run's path (module docstring)
 MIN_KNOTS = 4  # a run with fewer timing knots is left as it is (too short to matter)
 FINE = 20  # time map: the re-timed profile evaluated at cycle / FINE
 VEL_SHARE = 0.999  # the dense velocity cap: this share of the limit (the sampled velocities are central differences)
@@ -133,7 +135,7 @@ def retime(wc, pchain, steps, t, q, leg, ds, gun_on_times):
     mot = wc.cell.motion
     dt = mot.ipo_cycle_ms / 1000.0
     lim = Limits.from_cell(wc.robot, mot)
-    h = 40 * MM  # TEMP
+    h = KNOT_M
     lin_step = np.array([st.kind == "lin" for st in steps], bool)
     tmap = TimeMap()
     infos: list[RunTiming] = []
