@@ -795,8 +795,10 @@ def _slow_cell(tmp_path: Path) -> Path:
 
 
 def test_speed_the_axes_cannot_hold_is_slowed_as_in_check(tmp_path, capsys):
-    """A cell whose axes cannot hold the process speed on the seam: check slows down (TOPP-RA),
-    the program still writes $VEL.CP = 0.1; verify re-times that pass with the same limits:
+    """A cell whose axes cannot hold the process speed on the seam: check slows down (TOPP-RA)
+    and the program states the checked speeds; an edit that sets every $VEL.CP back to the
+    process speed (0.1 m/s) asks for more than the axes can do. verify re-times that pass
+    with the same limits:
     as slow as check, the joint velocities inside the limits, the speed at equal arc length
     along the bead as check's (median within 0.5 %; the worst sample within 10 %: the
     program's LINs turn the wrist a little faster than the checked path where it bends), the
@@ -811,6 +813,11 @@ def test_speed_the_axes_cannot_hold_is_slowed_as_in_check(tmp_path, capsys):
     code, _, err = run_cli(["check", run], capsys)
     assert code == 0, err
     prog = export_to(run, "krl", tmp_path / "krl", capsys)
+    stated = verify_program(prog, write=False)
+    checked_cycle = json.loads((run / "metrics.json").read_text())["cycle_time_s"]
+    assert abs(stated.metrics["cycle_time_s"] / checked_cycle - 1) < 0.03  # the checked speeds, ~72 mm/s
+    for src in prog.glob("*.src"):
+        src.write_text(re.sub(r"\$VEL\.CP=0\.\d+", "$VEL.CP=0.100", src.read_text()))
     res = verify_program(prog, write=False)
     (r,) = [x for x in res.interpretation.runs if x.length_m > 0.5]
     assert r.retimed and 0.6 < r.margin < 0.8

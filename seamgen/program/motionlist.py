@@ -27,6 +27,8 @@ from seamgen.units import DEG, MM, to_ms
 TOL_POS_MM = 0.3  # the controller's interpolation stays this close to the checked path
 TOL_ANG_DEG = 0.5
 REDUCTION_BUDGET = 0.8  # share of the tolerances the point reduction may use; the rest is for C_DIS
+SLOW_RTOL = 0.005  # the checked speed is stated in the program where it is this far below the process speed
+SPEED_STEP = 0.01  # a slowed stretch gets a LIN point wherever its speed moved by this share
 REST_QD = 1e-4  # rad/s: a PTP sample this slow (inside the leg) is a via point the robot stops at
 
 
@@ -181,6 +183,32 @@ def _rest_points(traj: Trajectory, idx: np.ndarray) -> list[int]:
     return out
 
 
+def checked_speeds(traj: Trajectory, idx: np.ndarray) -> tuple[np.ndarray, list[int]]:
+    """The LIN speed the pass's samples idx ask for, and where its LIN points must split it.
+
+    While the gun is on the speed is the process speed (traj.v_ref), except where the checked
+    timing runs slower because the axes cannot hold it (a step, a tight corner): there the
+    program states the checked TCP speed itself, so the controller is commanded what `check`
+    found feasible instead of being left to slow down by its own rules (which `verify` can
+    only approximate), and the dosing, which follows the speed, sees the same profile. Within
+    such a stretch a LIN point is kept (returned, indices into idx) wherever the speed has
+    moved by SPEED_STEP since the last one, so that one constant speed per LIN stays within
+    SPEED_STEP of the checked profile. Elsewhere NaN (the caller's default speed)."""
+    v_ref = traj.v_ref[idx]
+    p = traj.tcp[idx, :3, 3]
+    v_act = np.r_[np.nan, np.linalg.norm(np.diff(p, axis=0), axis=1) / np.diff(traj.t[idx])]
+    with np.errstate(invalid="ignore"):
+        slow = np.isfinite(v_ref) & (v_act < (1.0 - SLOW_RTOL) * v_ref)
+    v = np.where(slow, v_act, v_ref)
+    split, last = [], None
+    for k in np.flatnonzero(slow | np.r_[False, slow[:-1]]):  # the slowed samples and the one after each stretch
+        lvl = np.log(v[k] / v_ref[k]) / np.log1p(SPEED_STEP) if np.isfinite(v[k] / v_ref[k]) else 0.0
+        if last is None or abs(lvl - last) >= 1.0 or not slow[k]:
+            split.append(int(k) - 1)
+            last = lvl
+    return v, split
+
+
 def build_motion_list(run: str | Path, tol_pos_mm: float = TOL_POS_MM, tol_ang_deg: float = TOL_ANG_DEG):
     """The motion list of a checked run folder (RUN/trajectory.npz from `seamgen check`).
     Returns (MotionList, Trajectory, Workcell)."""
@@ -244,19 +272,20 @@ def build_motion_list(run: str | Path, tol_pos_mm: float = TOL_POS_MM, tol_ang_d
 
         on_k = [max(sample_before(t), 0) for t in ons]
         off_k = [min(max(sample_before(t), 0), len(idx) - 2) for t in offs]
-        red = reduce_poses(pose_b[idx], tol_p, tol_a, REDUCTION_BUDGET, must_keep=on_k + off_k)
+        v, split = checked_speeds(traj, idx)
+        red = reduce_poses(pose_b[idx], tol_p, tol_a, REDUCTION_BUDGET, must_keep=on_k + off_k + split)
         keep = red.keep
         kept_pos = pose_b[idx[keep], :3, 3]
         approx = blend_distance(kept_pos, (1.0 - REDUCTION_BUDGET) * tol_p)
-        v = traj.v_ref[idx]
-        v_default = float(np.nanmax(v)) if np.any(np.isfinite(v)) else wc.cell.process.speed_mm_s * MM
+        v_ref = traj.v_ref[idx]
+        v_default = float(np.nanmax(v_ref)) if np.any(np.isfinite(v_ref)) else wc.cell.process.speed_mm_s * MM
         moves: list = ptp_moves(pending_ptp, int(idx[0]), seam)
         pending_ptp = []
         first_lin = len(moves)
         for n, (a, b) in enumerate(zip(keep[:-1], keep[1:])):
             k = int(idx[b])
             seg_v = v[a + 1: b + 1]
-            speed = float(np.nanmedian(seg_v)) if np.any(np.isfinite(seg_v)) else v_default
+            speed = float(np.nanmean(seg_v)) if np.any(np.isfinite(seg_v)) else v_default
             last = n == len(keep) - 2
             moves.append(Lin(f"{seam} {n + 1}", pose_b[k].copy(), traj.q[k].copy(), round(speed, 4),
                              0.0 if last else approx, float(traj.t[k]), k, traj.leg_roles[int(traj.leg[k])]))
