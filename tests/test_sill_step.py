@@ -134,3 +134,33 @@ def test_via_points_are_blended_in_check_and_in_the_verified_program(sill_run, t
     assert code == 0, err
     stopping = json.loads((stop / "verify.json").read_text())["metrics"]["cycle_time_s"]
     assert stopping > blended + 0.01, (stopping, blended)
+
+
+def test_the_program_states_the_checked_speed_over_the_step_and_verify_runs_it(sill_run, step_mm, tmp_path):
+    """Where check slows down the KRL program writes the checked speed ($VEL.CP below the
+    process speed, only near the step), and verify, interpreting those LINs, runs the bead
+    at check's speed: within 2 % at equal arc length along the whole gun-on part. Set back to
+    the process speed, the same LINs ask for more than the axes can do, and verify is left to
+    slow them down by its own model, which is further from check's."""
+    import re
+
+    from seamgen.runfolder import load_trajectory, load_workcell
+    from seamgen.verify import verify_program
+    from seamgen.verify.bead import speed_agreement
+
+    from conftest import export_to
+
+    prog = export_to(sill_run, "krl", tmp_path / "krl")
+    src = (prog / "SEAM_1.src").read_text()
+    speeds = [float(x) for x in re.findall(r"^\$VEL\.CP=([0-9.]+)", src, re.M)]
+    v_proc = _process()["speed_mm_s"] / 1000.0
+    assert speeds[0] == pytest.approx(v_proc) and min(speeds) < 0.9 * v_proc, speeds
+    wc, traj = load_workcell(sill_run), load_trajectory(sill_run)
+    res = verify_program(prog, run=sill_run, write=False)
+    assert res.ok, [v.message for v in res.violations[:3]]
+    agree = speed_agreement(wc, traj, res.interpretation)
+    assert agree["max_pct"] <= 2.0, agree
+    for f in prog.glob("*.src"):
+        f.write_text(re.sub(r"^\$VEL\.CP=[0-9.]+", f"$VEL.CP={v_proc:.3f}", f.read_text(), flags=re.M))
+    edited = speed_agreement(wc, traj, verify_program(prog, run=sill_run, write=False).interpretation)
+    assert edited["max_pct"] > 2 * agree["max_pct"], (edited, agree)
