@@ -17,12 +17,12 @@ that pulls the gun back along its axis or up); only what they leave goes to OMPL
   seamgen.collision.freespace), so OMPL never accepts an edge on its own interpolation.
 * Planners: `RRTConnect` (extension length RANGE_RAD, L2 over the joints), and when it finds
   nothing within its budget, `BKPIECE1` (bi-directional KPIECE: two trees grown towards the
-  less covered cells of a projection of the joint space). Measured on the 31 relocation
-  queries of the example cells that need a search (benchmarks/relocation.py,
-  docs/benchmarks.md): OMPL's RRTConnect alone solves what the home-made one solves (29),
-  with the same PTP time; BKPIECE1 alone solves all 31 (the two misses are in wheel_arch's
-  narrow passages) but its paths take about 12 % more PTP time; in turn, all 31 at the PTP
-  time of RRT-Connect. PLANNERS lists what can be chosen instead (`planner`); the asymptotically optimal ones (BIT*,
+  less covered cells of a projection of the joint space). Measured on the 58 relocation
+  queries of the seven example cells that need a search (benchmarks/relocation.py,
+  docs/benchmarks.md): the chain RRTConnect -> BKPIECE1 solves all 58, the home-made
+  RRT-Connect 56, RRTConnect alone 55 and BKPIECE1 alone 55 (its paths ~13 % more PTP
+  time); the chain's PTP time equals the home-made one's and its wall-time tail is cut by
+  the budget. PLANNERS lists what can be chosen instead (`planner`); the asymptotically optimal ones (BIT*,
   AORRTC) are stopped at their first solution (a path-length objective whose cost threshold
   any path meets), like RRT-Connect. Not PRM: its solve() checks for a solution in a second
   C++ thread that calls back into Python (the termination condition) while the planning
