@@ -82,7 +82,7 @@ def test_02_learn_trains_saves_a_policy_and_compares_with_naive(tmp_path):
 
     policy = out / "run" / "policy"
     assert Path(re.search(r"policy folder: (.+)", stdout).group(1).strip()) == policy
-    for f in ("model.zip", "vecnormalize.pkl", "meta.json"):
+    for f in ("model.safetensors", "vecnormalize.json", "meta.json"):
         assert (policy / f).is_file(), f
     meta = json.loads((policy / "meta.json").read_text())
     assert meta["config"]["timesteps"] == 2048 and meta["legs"] == ["seam1"]

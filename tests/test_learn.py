@@ -64,7 +64,9 @@ def test_learn_writes_the_run_folder_and_the_policy_bundle(trained):
     assert meta["seed"] == 1 and meta["spec"]["action"] == "residual"
     assert meta["spec"]["action_shape"] == [6] and sum(n for _, n in meta["spec"]["observation_layout"]) == meta["spec"]["observation_shape"][0]
     assert set(meta["inputs"]) == {"body", "seams", "robot", "cell"}
-    assert (run / "policy" / "model.zip").is_file() and (run / "policy" / "vecnormalize.pkl").is_file()
+    assert (run / "policy" / "model.safetensors").is_file() and (run / "policy" / "vecnormalize.json").is_file()
+    assert meta["format_version"] == 2 and set(meta["files"]) == {"model.safetensors", "vecnormalize.json"}
+    assert not (run / "policy" / "model.zip").exists() and not (run / "policy" / "vecnormalize.pkl").exists()
     assert not (run.parent / f".{run.name}.ckpt").exists()  # checkpoints are gone after success
 
 

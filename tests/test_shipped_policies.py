@@ -23,7 +23,8 @@ def _close(a: float, b: float, rel: float = 0.01, abs_: float = 1e-4) -> bool:
 def test_shipped_policy_reproduces_its_metrics(name, tmp_path, capsys):
     cell = ROOT / "cells" / name
     policy = cell / "policy"
-    assert (policy / "model.zip").is_file(), f"no shipped policy in {policy}"
+    assert (policy / "model.safetensors").is_file(), f"no shipped policy in {policy}"
+    assert not (policy / "model.zip").exists() and not (policy / "vecnormalize.pkl").exists()  # no pickle ships
     assert sum(p.stat().st_size for p in policy.iterdir()) <= 1_000_000
     run = tmp_path / "run"
     code, out, err = run_cli(["learn", "--cell", cell / "cell.yaml", "--load", policy, "--out", run], capsys)

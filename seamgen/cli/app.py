@@ -10,7 +10,7 @@ import sys
 
 import typer
 
-from seamgen.cli import check, export, learn, place, plan, regress, report, robots, tune, verify
+from seamgen.cli import check, export, learn, place, plan, policy, regress, report, robots, tune, verify
 from seamgen.cli.show import line
 from seamgen.errors import SeamgenError
 
@@ -18,6 +18,7 @@ app = typer.Typer(add_completion=False, no_args_is_help=True, help="Brown-field 
 for _command in (robots.robots, place.place, plan.plan, learn.learn, check.check, export.export, verify.verify,
                  report.report, regress.regress, tune.tune):
     app.command()(_command)
+app.add_typer(policy.app, name="policy")  # seamgen policy convert
 
 # what a SeamgenError of exit code 1 (a failed gate, e.g. a MotionError) is called on stderr
 GATE_ERROR_LABEL = {"check": "check failed"}  # check: the run's paths cannot be made into a timed program

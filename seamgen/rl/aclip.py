@@ -7,9 +7,9 @@ target the clip range of the next update is divided by `FACTOR`, below 1/`BAND`ร
 multiplied by `FACTOR`, and kept within [`LOW`, `HIGH`] (the KL-adaptive rule of
 Schulman et al. 2017, ยง4, applied to the clip range instead of a KL penalty).
 
-`AdaptiveClip` is the mutable clip-range schedule SB3 calls once per update; it is pickled
-into model.zip with the model, so a resumed run continues with its clip range and its
-history. `AdaptiveClipPPO` is SB3's PPO with the controller stepped after each update."""
+`AdaptiveClip` is the mutable clip-range schedule SB3 calls once per update; its state is saved
+in the checkpoint's state.json (seamgen.rl.train), so a resumed run continues with its clip
+range and its history. `AdaptiveClipPPO` is SB3's PPO with the controller stepped after each update."""
 
 from __future__ import annotations
 

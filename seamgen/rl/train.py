@@ -7,8 +7,13 @@ resumable checkpoint every `checkpoint_every` steps, logs each reward term and r
 progress. Checkpoints are taken at rollout starts, i.e. after the gradient step of the
 previous rollout, so a resumed run repeats no update and loses at most one interval.
 
-Checkpoint folder layout (`ckpt_dir`): last/ (model.zip, vecnormalize.pkl, state.json),
-best/ (model.zip, vecnormalize.pkl), bundle/ (the finished policy bundle)."""
+Checkpoint folder layout (`ckpt_dir`): last/ (model.safetensors, vecnormalize.json,
+state.json), best/ (model.safetensors, vecnormalize.json), bundle/ (the finished policy
+bundle). Like a bundle (seamgen.rl.bundle) a checkpoint holds no pickle: weights and Adam
+state in safetensors, the VecNormalize statistics in JSON, and what SB3 would pickle into
+model.zip that a resumed run needs (step and update counters, episode buffers, the
+adaptive clip range's state) in state.json's "model" block; a resumed run rebuilds PPO
+from the settings and loads these into it."""
 
 from __future__ import annotations
 
@@ -22,12 +27,13 @@ import numpy as np
 
 from seamgen.errors import PolicyError
 from seamgen.files import atomic_write_json, staged_dir
+from seamgen.rl.bundle import LEGACY_MODEL, LEGACY_VECNORM, OBSNORM, WEIGHTS
 from seamgen.rl.config import TrainConfig
 from seamgen.rl.env import SeamEnv, start_configs
 from seamgen.rl.rollout import batch_eval, quick_eval, sb3_batch_policy, sb3_policy
 
 LAST, BEST, STATE = "last", "best", "state.json"
-MODEL, VECNORM = "model.zip", "vecnormalize.pkl"
+MODEL, VECNORM = WEIGHTS, OBSNORM  # the file names of a checkpoint (those of a bundle)
 PROGRESS_EVERY = 512  # steps between progress reports
 
 Progress = Callable[[int, int, str], None]  # (steps done, steps total, status text)
@@ -38,8 +44,8 @@ EvalHook = Callable[[dict, float], None]
 
 @dataclass
 class TrainResult:
-    model: object  # the best PPO model
-    vecnorm: object  # its frozen VecNormalize statistics
+    model: object  # the best checkpoint's policy (SB3 ActorCriticPolicy, rebuilt: `predict`)
+    vecnorm: object  # its frozen observation statistics (bundle.ObsNormalizer: `normalize_obs`)
     best_dir: Path
     timesteps: int
     wall_s: float  # all sessions of this run (a resumed run adds up)
@@ -108,11 +114,47 @@ def _ppo_kwargs(cfg: TrainConfig) -> dict:
 
 
 def _save(dest: Path, model, vecnorm, state: dict | None = None) -> None:
+    from seamgen.rl.bundle import save_obs_stats, save_weights
+
     with staged_dir(dest) as tmp:
-        model.save(str(tmp / MODEL))
-        vecnorm.save(str(tmp / VECNORM))
+        save_weights(tmp / MODEL, model.policy)
+        save_obs_stats(tmp / VECNORM, vecnorm)
         if state is not None:
             atomic_write_json(tmp / STATE, state)
+
+
+def _plain(x):
+    """numpy scalars (a VecMonitor's episode records) as JSON numbers."""
+    return x.item() if isinstance(x, np.generic) else x
+
+
+def model_state(model) -> dict:
+    """What a resumed run needs of the PPO object besides its weights and its settings:
+    SB3 pickles these into model.zip's "data"; here they are plain JSON."""
+    from seamgen.rl.aclip import adaptive_clip
+
+    ac = adaptive_clip(model)
+    return {"num_timesteps": int(model.num_timesteps), "n_updates": int(model._n_updates),
+            "episode_num": int(model._episode_num), "progress_remaining": float(model._current_progress_remaining),
+            "ep_info_buffer": [{k: _plain(v) for k, v in e.items()} for e in (model.ep_info_buffer or ())],
+            "ep_success_buffer": [_plain(v) for v in (model.ep_success_buffer or ())],
+            "clip": None if ac is None else {"value": ac.value, "history": list(ac.history), "kls": list(ac.kls)}}
+
+
+def restore_model_state(model, st: dict) -> None:
+    from collections import deque
+
+    from seamgen.rl.aclip import adaptive_clip
+
+    model.num_timesteps = int(st["num_timesteps"])
+    model._n_updates = int(st["n_updates"])
+    model._episode_num = int(st["episode_num"])
+    model._current_progress_remaining = float(st["progress_remaining"])
+    model.ep_info_buffer = deque(st["ep_info_buffer"], maxlen=model._stats_window_size)
+    model.ep_success_buffer = deque(st["ep_success_buffer"], maxlen=model._stats_window_size)
+    ac = adaptive_clip(model)
+    if ac is not None and st.get("clip"):
+        ac.value, ac.history, ac.kls = float(st["clip"]["value"]), list(st["clip"]["history"]), list(st["clip"]["kls"])
 
 
 def last_checkpoint(ckpt_dir: Path) -> Path | None:
@@ -121,6 +163,14 @@ def last_checkpoint(ckpt_dir: Path) -> Path | None:
     cands = [ckpt_dir / LAST] + sorted(ckpt_dir.glob(f".{LAST}.old.*"))
     for c in cands:
         if (c / STATE).is_file() and (c / MODEL).is_file() and (c / VECNORM).is_file():
+            return c
+    return None
+
+
+def _legacy_checkpoint(ckpt_dir: Path) -> Path | None:
+    """A checkpoint written by seamgen before the safe format (model.zip + pickle)."""
+    for c in [ckpt_dir / LAST] + sorted(ckpt_dir.glob(f".{LAST}.old.*")):
+        if (c / STATE).is_file() and ((c / LEGACY_MODEL).is_file() or (c / LEGACY_VECNORM).is_file()):
             return c
     return None
 
@@ -210,7 +260,8 @@ class _Trainer:
     def checkpoint(self, model) -> None:
         n = int(model.num_timesteps)
         state = {"num_timesteps": n, "total": self.cfg.timesteps, "wall_s": self.wall(), "history": self.history,
-                 "best": self.best, "last_eval": self.last_eval, "config": self.cfg.model_dump(mode="json")}
+                 "best": self.best, "last_eval": self.last_eval, "config": self.cfg.model_dump(mode="json"),
+                 "model": model_state(model)}
         _save(self.ckpt_dir / LAST, model, self.vecnorm, state)
         self.last_ckpt = n
 
@@ -234,6 +285,7 @@ def train(wc, scene, starts, cfg: TrainConfig, ckpt_dir: Path, resume: bool = Fa
     from stable_baselines3.common.vec_env import VecNormalize
 
     from seamgen.rl.aclip import AdaptiveClipPPO, clip_summary
+    from seamgen.rl.bundle import load_weights_into, read_obs_stats, read_weights, vecnormalize_from_stats
 
     torch.set_num_threads(cfg.torch_threads)
     ckpt_dir = Path(ckpt_dir)
@@ -242,8 +294,16 @@ def train(wc, scene, starts, cfg: TrainConfig, ckpt_dir: Path, resume: bool = Fa
     if resume:
         last = last_checkpoint(ckpt_dir)
         if last is None:
+            old = _legacy_checkpoint(ckpt_dir)
+            if old is not None:
+                raise PolicyError(f"checkpoint written by an older seamgen ({LEGACY_MODEL} + {LEGACY_VECNORM}, pickles): "
+                                  "it is not resumed; start the run again without --resume", old)
             raise PolicyError("nothing to resume: no checkpoint of this run", ckpt_dir)
-        state = json.loads((last / STATE).read_text())
+        try:
+            state = json.loads((last / STATE).read_text())
+            state["model"]["num_timesteps"]
+        except (OSError, ValueError, KeyError, TypeError) as e:
+            raise PolicyError(f"unreadable checkpoint state: {type(e).__name__}: {e}", last / STATE) from None
         cfg = TrainConfig.model_validate({**state["config"], "timesteps": max(cfg.timesteps, state["total"])})
     algo = AdaptiveClipPPO if cfg.ppo.clip_mode == "adaptive" else PPO  # the adaptive clip steps after each update
     venv = make_venv(wc, scene, starts, cfg, cfg.ppo.n_envs)
@@ -255,22 +315,28 @@ def train(wc, scene, starts, cfg: TrainConfig, ckpt_dir: Path, resume: bool = Fa
         except ImportError:
             raise PolicyError("TensorBoard logs need the tensorboard package (pip install tensorboard)") from None
         tb = str(tensorboard)
-    if state is not None:
-        vecnorm = VecNormalize.load(str(last / VECNORM), venv)
-        model = algo.load(str(last / MODEL), env=vecnorm, device="cpu", tensorboard_log=tb)
+    if state is not None:  # PPO rebuilt from the settings, then the checkpoint's weights and counters
+        vecnorm = vecnormalize_from_stats(read_obs_stats(last / VECNORM), venv, last / VECNORM)
+        model = algo("MlpPolicy", vecnorm, tensorboard_log=tb, **_ppo_kwargs(cfg))
+        load_weights_into(model.policy, read_weights(last / MODEL), last / MODEL)
+        model.policy.set_training_mode(True)
+        restore_model_state(model, state["model"])
         venv.seed(cfg.seed + int(model.num_timesteps))
     else:
         if init_from is not None:
-            vecnorm = VecNormalize.load(str(init_from.vecnorm_path), venv)
+            vecnorm = vecnormalize_from_stats(init_from.obs_stats(), venv, init_from.obsnorm_path)
             vecnorm.training, vecnorm.norm_reward = True, True
         else:
             vecnorm = VecNormalize(venv, gamma=cfg.ppo.gamma, clip_obs=10.0)
         model = algo("MlpPolicy", vecnorm, tensorboard_log=tb, **_ppo_kwargs(cfg))
         if init_from is not None:
+            sd, opt = init_from.weights()
+            params = {"policy": sd, **({"policy.optimizer": opt} if opt is not None else {})}
             try:
-                model.set_parameters(str(init_from.model_path), exact_match=True, device="cpu")
+                model.set_parameters(params, exact_match=opt is not None, device="cpu")
             except Exception as e:
-                raise PolicyError(f"cannot warm-start from this policy: {type(e).__name__}: {e}", init_from.path) from None
+                raise PolicyError(f"cannot warm-start from this policy: {type(e).__name__}: "
+                                  f"{str(e).splitlines()[0] if str(e) else ''}", init_from.path) from None
     trainer = _Trainer(cfg, ckpt_dir, eval_env, vecnorm, progress, on_eval)
     resumed_from = None
     if state is not None:
@@ -286,15 +352,22 @@ def train(wc, scene, starts, cfg: TrainConfig, ckpt_dir: Path, resume: bool = Fa
     steps = int(model.num_timesteps) - (resumed_from or 0)
     clip = clip_summary(model, cfg.ppo.clip_range)
     venv.close()
-    best_model = PPO.load(str(ckpt_dir / BEST / MODEL), device="cpu")
-    import pickle
-
-    with open(ckpt_dir / BEST / VECNORM, "rb") as f:
-        best_vecnorm = pickle.load(f)
-    best_vecnorm.training, best_vecnorm.norm_reward = False, False
+    best_model, best_vecnorm = load_checkpoint_policy(ckpt_dir / BEST, model, cfg)
     return TrainResult(best_model, best_vecnorm, ckpt_dir / BEST, int(model.num_timesteps), trainer.wall(),
                        steps / session if session > 0 else 0.0, trainer.best, trainer.history, resumed_from,
                        str(init_from.path) if init_from is not None else None, clip)
+
+
+def load_checkpoint_policy(folder: Path, model, cfg: TrainConfig):
+    """(policy, frozen ObsNormalizer) of a checkpoint folder (best/): the network rebuilt
+    like the training model's (its spaces, cfg.ppo), the saved weights loaded into it."""
+    from seamgen.rl.bundle import ObsNormalizer, build_policy, load_weights_into, read_obs_stats, read_weights
+
+    act = model.action_space
+    policy = build_policy(model.observation_space.shape, act.shape, float(act.low.min()), float(act.high.max()),
+                          cfg.ppo.model_dump(mode="json"))
+    load_weights_into(policy, read_weights(folder / MODEL), folder / MODEL)
+    return policy, ObsNormalizer(read_obs_stats(folder / VECNORM))
 
 
 # -- learn: train or load, then roll out ---------------------------------------------------
