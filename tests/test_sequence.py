@@ -92,11 +92,11 @@ def test_the_heuristic_finds_the_exact_order_on_the_door(runs, tmp_path):
     assert p["cycle_time_s"] == pytest.approx(_metrics(runs["auto"])["program"]["cycle_time_s"], abs=1e-9)
 
 
-@pytest.mark.parametrize("fmt", ["krl", "rapid", "csv"])
+@pytest.mark.parametrize("fmt", ["krl", "rapid", "urscript", "csv"])
 def test_the_ordered_program_exports_and_verifies(fmt, runs, tmp_path):
-    """Five seams, some reversed, in one program: every module re-imports and verifies (the
-    URScript flow thread cannot lead the dosing lag: on this naive plan its bead fails where
-    the lock seam's plate corners slow the robot sharply - docs/formats/urscript.md)."""
+    """Five seams, some reversed, in one program: every module re-imports and verifies, the
+    bead included (the URScript flow thread looks one dosing lag ahead where the lock seam's
+    plate corners slow the robot sharply - docs/formats/urscript.md)."""
     run = runs["auto"]
     out = tmp_path / fmt
     code, _, err = run_cli(["export", run, "--format", fmt, "--out", out])

@@ -93,7 +93,7 @@ def test_random_motion_lists_round_trip_and_image(ml):
         assert np.linalg.norm(v[3:]) <= math.pi + 1e-5
     # world = robroot (6 decimals) @ pose (6 decimals): robroot's rounding moves far poses a little more
     assert_image_matches(ur.image(doc), ml, POS_TOL, ROT_TOL, 2e-5, 5e-6)
-    assert_flows(ml, ur.image(doc), lead=False)  # the thread follows the measured speed: no lead
+    assert_flows(ml, ur.image(doc), lead=False)  # the thread cannot write early: lead 0 (it extrapolates: test_urflow)
 
 
 @settings(max_examples=30, deadline=None)

@@ -73,7 +73,11 @@ class FlowSwitch:
     ProgramImage.steps) starts, as the program states it (seamgen.bead.Dosing's terms):
     mode 'speed_proportional' (signal = factor x TCP speed in m/s + offset) or 'constant'
     (signal = offset); lead_s: how much earlier than the speed it follows the controller
-    writes it (KRL DELAY = -lead, RAPID ScaleLag); minimum/maximum: the clamp; signal, output:
+    writes it (KRL DELAY = -lead, RAPID ScaleLag); cycle_s > 0: a controller that cannot write
+    early (the URScript flow thread) extrapolates instead, once per control cycle of cycle_s:
+    it writes s + extrapolate_s * (s - s_prev) / cycle_s, s = factor x speed + offset of this
+    cycle, s_prev of the previous one (prev_signal in its first cycle); cycle_s 0: no such law
+    (extrapolate_s, prev_signal 0); minimum/maximum: the clamp (last); signal, output:
     the analog output's name and number. An off switch carries only file, line, step, signal
     (and output). A constant write (KRL `$ANOUT[n]=v`, RAPID `SetAO`, URScript
     `set_standard_analog_out(n, v)`) is mode 'constant' with offset = v, factor 0, lead 0 and
@@ -95,6 +99,9 @@ class FlowSwitch:
     lead_s: float = 0.0
     minimum: float = 0.0
     maximum: float = 1.0
+    extrapolate_s: float = 0.0
+    cycle_s: float = 0.0
+    prev_signal: float = 0.0
 
 
 @dataclass(frozen=True, eq=False)

@@ -395,7 +395,8 @@ def image(doc: Doc) -> ProgramImage:
     movel -> lin steps, every set_standard_digital_out -> a GunSwitch at the start of the
     next motion with delay_s from its comment ('delay X ms', informational); run / kill of the
     flow thread and a constant set_standard_analog_out -> FlowSwitch at the next motion
-    (seamgen.program.urdosing; lead 0: the thread follows the measured speed)."""
+    (seamgen.program.urdosing; lead 0: the thread cannot write early, it extrapolates the
+    target speed's signal by its look-ahead instead: FlowSwitch.extrapolate_s)."""
     f = doc.file
     steps, guns, pending, comments, acc = [], [], [], [], []
     flows, threads, handles, skip = [], {}, {}, -1

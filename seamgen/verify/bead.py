@@ -5,7 +5,10 @@ checked run's.
   ProgramImage.flows switch belongs to (its start, or the instant the TCP passes its blended
   start point, as for the gun); while on, the switch's own terms (mode, factor per m/s,
   offset, clamp, lead: a seamgen.bead.Dosing) make the signal from the interpreted TCP
-  speed. The dosing unit's lag is the *cell's* (`process.dosing_lag_ms`: the physical unit,
+  speed; a switch of a controller that cannot write early (the URScript flow thread:
+  FlowSwitch.cycle_s > 0) runs its own law on that cycle instead, the signal extrapolated
+  by its look-ahead T: s + T * (s - s_prev) / cycle (`written_signal`). The dosing unit's
+  lag is the *cell's* (`process.dosing_lag_ms`: the physical unit,
   not something a program states); the nominal bead is the *cell's* dosing at the process
   speed (Dosing.from_process), so a program whose factor is halved lays half the bead.
 * A program without any flow switch lays no bead: every gun-on stretch is a 'bead'
@@ -14,6 +17,8 @@ checked run's.
   length from the gun-on instant of each bead, over the gun-on part."""
 
 from __future__ import annotations
+
+from dataclasses import replace
 
 import numpy as np
 
@@ -29,6 +34,27 @@ def switch_dosing(fs: FlowSwitch, process) -> Dosing:
     return Dosing(mode=fs.mode, factor=0.0 if constant else fs.factor, offset=fs.offset, minimum=fs.minimum,
                   maximum=fs.maximum, lag_s=process.dosing_lag_ms / 1000.0, lead_s=fs.lead_s, signal=fs.signal,
                   output=fs.output)
+
+
+def written_signal(fs: FlowSwitch, d: Dosing, t: np.ndarray, v: np.ndarray, t_on: float) -> np.ndarray:
+    """The signal switch fs (its Dosing d) writes at the samples t (K,) over the TCP speed v
+    (K,), switched on at t_on. Without a cycle (fs.cycle_s 0): d.command(v(t + lead)). With
+    one (the URScript thread, run once per control cycle c = fs.cycle_s): the cycle at
+    t - c/2 (the output holds each cycle's value for one cycle, half a cycle late on
+    average) reads s = factor * v + offset, extrapolates u = s + T * (s - s_prev) / c
+    (T = fs.extrapolate_s) with s_prev the reading one cycle before (fs.prev_signal in the
+    thread's first cycle) and clamps u to the switch's minimum .. maximum."""
+    if fs.cycle_s <= 0 or fs.mode != "speed_proportional":
+        return d.command(ahead_of(t, v, d.lead_s))
+    c = fs.cycle_s
+    te = np.maximum(t + d.lead_s - c / 2, t_on)
+    s = d.factor * np.interp(te, t, v) + d.offset
+    s_prev = np.where(te - c >= t_on - 1e-12, d.factor * np.interp(te - c, t, v) + d.offset, fs.prev_signal)
+    return np.clip(s + fs.extrapolate_s * (s - s_prev) / c, d.minimum, d.maximum)
+
+
+def _extrapolated(fs: FlowSwitch) -> str:
+    return f" (extrapolated {fs.extrapolate_s * 1000:g} ms ahead)" if fs.cycle_s > 0 else ""
 
 
 def flow_intervals(image: ProgramImage, ref: np.ndarray, t_end: float, signal: str = ""):
@@ -62,7 +88,7 @@ def program_bead(image: ProgramImage, wc, traj, ref: np.ndarray, v: np.ndarray, 
     for a, b, fs in iv:
         d = switch_dosing(fs, proc)
         m = (t >= a - 1e-9) & (t < b - 1e-9)
-        u[m] = d.command(ahead_of(t, v, d.lead_s)[m])
+        u[m] = written_signal(fs, d, t, v, a)[m]
     return laid(t, u, v, v_ref, Dosing.from_process(proc), proc.dosing_lag_ms / 1000.0), iv
 
 
@@ -128,6 +154,11 @@ def bead_violations(image: ProgramImage, wc, traj, ref: np.ndarray, v: np.ndarra
     slow = np.where(g, v / vref * 100.0, 100.0)
     t = traj.t
     u_cell = cell.command(ahead_of(t, v, cell.lead_s))
+    for a, b, fs in iv:  # a switch that extrapolates is held to the cell's dosing written by its own law
+        if fs.cycle_s > 0 and fs.mode == "speed_proportional" and cell.mode == "speed_proportional":
+            m = (t >= a - 1e-9) & (t < b - 1e-9)
+            own = replace(fs, extrapolate_s=cell.lead_s)
+            u_cell[m] = written_signal(own, replace(cell, lead_s=0.0), t, v, a)[m]
     steps = image.steps
     out: list[Violation] = []
 
@@ -155,8 +186,8 @@ def bead_violations(image: ProgramImage, wc, traj, ref: np.ndarray, v: np.ndarra
                                  f"bead {r:.1f} % of nominal: the flow signal written is "
                                  f"{u[k] / u_cell[k] * 100:.1f} % of the cell's dosing", bdev[k], tol, "%", float(t[k]),
                                  f"{at}; written: {fs.mode}, factor {fs.factor:g} per m/s, offset {fs.offset:g}, lead "
-                                 f"{fs.lead_s * 1000:g} ms; the cell: factor {cell.factor:g} per m/s, lead "
-                                 f"{cell.lead_s * 1000:g} ms"))
+                                 f"{fs.lead_s * 1000:g} ms{_extrapolated(fs)}; the cell: factor {cell.factor:g} per "
+                                 f"m/s, lead {cell.lead_s * 1000:g} ms"))
         else:
             ptp = " (gun open during a PTP)" if st.kind == "ptp" else ""
             out.append(Violation("bead", st.file, st.line, st.label, f"bead {r:.1f} % of nominal{ptp}", bdev[k], tol, "%",
