@@ -125,3 +125,34 @@ def test_the_report_shows_the_order_and_its_alternatives(runs):
     first = p["seam_order"][0]
     assert f"{first['seam']} ({first['variant']})" in section
     assert f"as given {p['as_given_cycle_time_s']:.3f} s" in section and "longest PTP moves" in section
+
+
+@pytest.fixture(scope="module")
+def roof_run(tmp_path_factory):
+    """cells/roof_full (KR 210 L150, three seams), naive, ordered, checked."""
+    run = tmp_path_factory.mktemp("roof-full") / "run"
+    code, _, err = run_cli(["plan", "--cell", ROOT / "cells" / "roof_full" / "cell.yaml", "--planner", "naive",
+                            "--out", run])
+    assert code == 0, err
+    code, _, err = run_cli(["check", run])
+    assert code == 0, err
+    return run
+
+
+@pytest.mark.parametrize("fmt", ["krl", "rapid", "urscript", "csv"])
+def test_the_other_robots_station_program_exports_and_verifies(fmt, roof_run, tmp_path):
+    """The second multi-seam cell, on another robot: every format verifies, bead included."""
+    p = _metrics(roof_run)["program"]
+    assert len(p["seam_order"]) == 3 and p["cycle_time_s"] <= p["as_given_cycle_time_s"]
+    out = tmp_path / fmt
+    code, _, err = run_cli(["export", roof_run, "--format", fmt, "--out", out])
+    assert code == 0, err
+    code, _, err = run_cli(["verify", out, "--run", roof_run])
+    assert code == 0, err
+    v = json.loads((out / "verify.json").read_text())
+    assert v["ok"] and v["metrics"]["collisions"] == 0 and v["metrics"]["bead_deviation_pct"]["max"] <= 5.0
+    if fmt == "rapid":
+        from test_rapid import rapidchecker_errors
+
+        for mod in out.glob("*.mod*"):
+            assert rapidchecker_errors(mod.read_text()) == [], mod.name
