@@ -286,6 +286,22 @@ def _end_shape(P: np.ndarray, R: np.ndarray, outward: bool):
     return d, kv, omega
 
 
+def seam_extension(P: np.ndarray, R: np.ndarray, length: float, spacing: float, outward: bool) -> np.ndarray:
+    """Points (m, 3), every ~`spacing` up to `length` (m), that continue a TCP path P (M, 3)
+    (orientations R (M, 3, 3)) beyond its end (outward) or before its start: X + σ d + ½ σ² κ,
+    the tangent and curvature the approach / retreat curve leaves the seam with
+    (`_end_shape`; within (σ / 3 r)³ · approach_mm of every end curve over its run-up r).
+    The planner checks the clearance there, so a seam end is not planned into a pose no
+    end curve can leave without a hard bend."""
+    if length <= 0 or len(P) < 2:
+        return np.zeros((0, 3))
+    d, kv, _ = _end_shape(P, R, outward)
+    n = max(1, round(length / spacing))
+    sig = length * np.arange(1, n + 1) / n
+    X = P[-1] if outward else P[0]
+    return X + sig[:, None] * d + 0.5 * sig[:, None] ** 2 * kv
+
+
 def _turn_profile(sig: np.ndarray, rho: float) -> np.ndarray:
     """Signed 'orientation arc length' g(σ) for continuing a turn rate: g' = (1 - (σ/ρ)²)²
     for σ < ρ, 0 beyond; g'' = 0 at both ends, so the angular acceleration is continuous."""

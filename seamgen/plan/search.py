@@ -8,7 +8,16 @@ every `RESEED_M` of seam so branches that open up later are found too. A transit
 samples is allowed only if every joint can make it at the process speed within its velocity
 limit, and the nozzle rotation changes by at most one step. When no path holds the process
 speed and the dosing follows the speed, the DP runs again allowing min_speed_pct of it (the
-check then slows down where it must)."""
+check then slows down where it must).
+
+The pass that check times leaves each seam end along the seam's tangent and curvature for
+motion.runup_mm before its approach / retreat curve rises (seamgen.motion.assembly), so the
+DP also looks past the ends: an end node whose run-up (`_runup_clear`, warm-started IK along
+`seam_extension` at the node's rotation) comes within the clearance of the body is left out,
+when another node there has a clear one (RUNUP_SHARES: the whole run-up, half, none, the
+first share the DP finds a path with). Without it the DP may end on a branch closing in on
+the body, whose retreat then needs a run-up of a few millimetres: a hard bend at the seam
+end that the path-shape jerk limit takes far below the process speed."""
 
 from __future__ import annotations
 
@@ -17,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from seamgen.geometry.rotations import rot_z
+from seamgen.motion.assembly import seam_extension
 from seamgen.motion.timing import Limits
 from seamgen.plan.common import LegPlan
 from seamgen.units import DEG, MM
@@ -25,6 +35,7 @@ RESEED_M = 0.1  # re-seed branches every 10 cm of seam
 RESEED_ITERS = 60  # 98 % of the solutions 100 iterations find, at 60 % of the time (measured on wheel_arch)
 SAME_BRANCH_RAD = 1e-2  # two solutions closer than this (max over joints) are one branch
 HOME_WEIGHT = 1e-3  # slight preference for the branch nearest home when costs tie
+RUNUP_SHARES = (1.0, 0.5, 0.0)  # clear share of motion.runup_mm past each seam end the DP asks for, in turn
 
 
 def _angles(planner) -> np.ndarray:
@@ -104,6 +115,36 @@ def _node_validity(wc, scene, Q):
     code[have] = c
     code = code.reshape(M, C)
     return code == 0, code
+
+
+def _runup_clear(wc, scene, leg, Q, kidx, Rz, outward: bool) -> np.ndarray:
+    """(C,) how far (m, up to motion.runup_mm) the seam's continuation past its end (outward)
+    or before its start (`seam_extension`: the way the retreat / approach curve leaves the
+    seam) stays valid like a seam node (limits, wrist, clearance) when the joints follow it
+    by warm-started IK from each branch's end node at its nozzle rotation; 0 for dead nodes."""
+    M, C = Q.shape[:2]
+    m = M - 1 if outward else 0
+    out = np.zeros(C)
+    L = wc.cell.motion.runup_mm * MM
+    pts = seam_extension(leg.frames[:, :3, 3], leg.frames[:, :3, :3], L, wc.cell.process.spacing_mm * MM, outward)
+    nodes = np.nonzero(~np.isnan(Q[m, :, 0]))[0]
+    if not len(pts) or not nodes.size:
+        return out
+    sig = np.cumsum(np.linalg.norm(np.diff(np.vstack([leg.frames[m, :3, 3], pts]), axis=0), axis=1))
+    T = np.broadcast_to(np.eye(4), (nodes.size, 4, 4)).copy()
+    T[:, :3, :3] = leg.frames[m, :3, :3] @ Rz[kidx[nodes], :3, :3]
+    q, alive = Q[m, nodes].copy(), np.ones(nodes.size, bool)
+    for e, p in enumerate(pts):
+        idx = np.nonzero(alive)[0]
+        if not idx.size:
+            break
+        T[idx, :3, 3] = p
+        r = wc.chain.ik(T[idx], q[idx], iters=60, tol_pos=1e-7, tol_rot=1e-7)
+        q[idx] = r.q
+        good = np.asarray(r.ok, bool) & _node_validity(wc, scene, r.q[None])[0][0]
+        out[nodes[idx[good]]] = sig[e]
+        alive[idx[~good]] = False
+    return out
 
 
 def _dp(Q, valid, kidx, step_max, vel, home, n_circle: int = 0, smooth=None):
@@ -237,14 +278,16 @@ def plan_search(wc, scene, max_rounds: int = 5) -> list[LegPlan]:
         if wc.cell.planner.smoothness_weight > 0:
             smooth = Smoothness(np.asarray(leg.s, float), np.asarray(leg.speed, float), limits.acceleration,
                                 limits.jerk, wc.cell.planner.smoothness_weight)
-        path, reason, stuck = _dp_rounds(scene, Q, valid, code, kidx, step_max, chain.robot.velocity, wc.home,
-                                         n_circle, smooth, leg.s, max_rounds)
+        runup = (_runup_clear(wc, scene, leg, Q, kidx, Rz, outward=False),
+                 _runup_clear(wc, scene, leg, Q, kidx, Rz, outward=True))
+        args = (scene, Q, valid, code, kidx, chain.robot.velocity, wc.home, n_circle, smooth, leg.s, max_rounds,
+                runup, wc.cell.motion.runup_mm * MM)
+        path, reason, stuck = _dp_ends(step_max, *args)
         slowest = _slowest_share(wc.cell.process)
         if path is None and stuck and slowest < 1.0:
             # the dosing follows the speed: a stretch the joints cannot take at the process
             # speed may be taken slower (check times it), down to min_speed_pct
-            path, _, _ = _dp_rounds(scene, Q, valid, code, kidx, step_max / slowest, chain.robot.velocity, wc.home,
-                                    n_circle, smooth, leg.s, max_rounds)
+            path, _, _ = _dp_ends(step_max / slowest, *args)
         out.append(LegPlan(leg.id, None if path is None else Q[np.arange(len(path)), path], "" if path is not None else reason))
     return out
 
@@ -255,6 +298,22 @@ def _slowest_share(process) -> float:
     if process.dosing != "speed_proportional" or process.min_speed_pct <= 0:
         return 1.0
     return min(1.0, process.min_speed_pct / 100.0)
+
+
+def _dp_ends(step_max, scene, Q, valid, code, kidx, velocity, home, n_circle, smooth, s, max_rounds, runup, length):
+    """`_dp_rounds` with each end node asked for a clear run-up past its seam end (runup:
+    `_runup_clear` at the start and at the end): RUNUP_SHARES of `length` in turn, at each
+    end capped at the most a valid node there has, the first share with a path wins. The
+    last share (0) is the DP without the demand, and its reason is the one returned."""
+    best = [float(r[v].max(initial=0.0)) for r, v in zip(runup, (valid[0], valid[-1]))]
+    for share in RUNUP_SHARES:
+        v = valid.copy()
+        v[0] &= runup[0] >= min(share * length, best[0]) - 1e-9
+        v[-1] &= runup[1] >= min(share * length, best[1]) - 1e-9
+        res = _dp_rounds(scene, Q, v, code, kidx, step_max, velocity, home, n_circle, smooth, s, max_rounds)
+        if res[0] is not None:
+            break
+    return res
 
 
 def _dp_rounds(scene, Q, valid, code, kidx, step_max, velocity, home, n_circle, smooth, s, max_rounds):
