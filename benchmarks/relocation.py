@@ -250,19 +250,19 @@ def planners(variants: bool) -> dict:
     def v(**kw):
         return functools.partial(plan_ptp_ompl, **kw)
 
-    alone = 2 * omplptp.BUDGET_S  # a planner alone gets the worst-case time of the two in turn
+    alone = 2 * omplptp.MAX_CHECKS  # a planner alone gets the worst-case budget of the two in turn
     out = {"home-made RRT-Connect": functools.partial(plan_ptp, search=home_made_rrt), "OMPL RRTConnect, then BKPIECE1 (plan_ptp_ompl)": plan_ptp_ompl,
-           "OMPL RRTConnect alone": v(planner="RRTConnect", budget_s=alone),
-           "OMPL BKPIECE1 alone": v(planner="BKPIECE1", budget_s=alone)}
+           "OMPL RRTConnect alone": v(planner="RRTConnect", max_checks=alone),
+           "OMPL BKPIECE1 alone": v(planner="BKPIECE1", max_checks=alone)}
     if variants:  # the settings tried before choosing the defaults of seamgen.motion.omplptp
         out.update({
-            "OMPL RRTConnect range 0.5": v(planner="RRTConnect", budget_s=alone, range_rad=0.5),
-            "OMPL RRTConnect range 2.0": v(planner="RRTConnect", budget_s=alone, range_rad=2.0),
-            "OMPL RRTConnect whole joint range": v(planner="RRTConnect", budget_s=alone, narrow_rad=None),
-            "OMPL RRTConnect + partial shortcuts": v(planner="RRTConnect", budget_s=alone,
+            "OMPL RRTConnect range 0.5": v(planner="RRTConnect", max_checks=alone, range_rad=0.5),
+            "OMPL RRTConnect range 2.0": v(planner="RRTConnect", max_checks=alone, range_rad=2.0),
+            "OMPL RRTConnect whole joint range": v(planner="RRTConnect", max_checks=alone, narrow_rad=None),
+            "OMPL RRTConnect + partial shortcuts": v(planner="RRTConnect", max_checks=alone,
                                                      simplify=("shortcut", "reduce", "collapse", "reduce")),
-            "OMPL BIT*": v(planner="BITstar", budget_s=alone),
-            "OMPL AORRTC": v(planner="AORRTC", budget_s=alone),
+            "OMPL BIT*": v(planner="BITstar", max_checks=alone),
+            "OMPL AORRTC": v(planner="AORRTC", max_checks=alone),
         })
     return out
 

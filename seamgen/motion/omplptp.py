@@ -27,10 +27,12 @@ that pulls the gun back along its axis or up); only what they leave goes to OMPL
   any path meets), like RRT-Connect. Not PRM: its solve() checks for a solution in a second
   C++ thread that calls back into Python (the termination condition) while the planning
   thread holds the GIL, and hung in a measurement.
-* Termination (each planner): the first exact solution, `budget_s` of wall time, or
-  `max_checks` motion checks, whichever comes first. A path found before the budget runs out
-  does not depend on the machine's load; one found near it may (under load RRT-Connect can run
-  out of time and BKPIECE1 answer instead).
+* Termination (each planner): the first exact solution, or `max_checks` motion checks (the
+  budget: ~5 s of an idle core, a motion check being one `space.segment` bisection), or
+  `budget_s` of wall time, a safety net far beyond it. The check count, not the clock, ends
+  a search, so the same seed and inputs give the same answer at any load (with a 5 s clock
+  budget a loaded machine had RRT-Connect give up early and a move home left blocked that an
+  idle one planned: docs/benchmarks.md, "Zero-shot transfer").
 * Simplification: OMPL's `PathSimplifier`, `reduceVertices` then `collapseCloseVertices` and
   `reduceVertices` again (a PTP via point is a stop: fewer vias are worth more than a
   slightly shorter joint path; see benchmarks/relocation.py for the variants measured),
@@ -54,8 +56,8 @@ import numpy as np
 from seamgen.motion.assembly import free_segment, plan_ptp
 
 PLANNER = ("RRTConnect", "BKPIECE1")  # tried in turn: the first that finds a path wins
-BUDGET_S = 5.0  # wall-time budget of each planner tried (s)
-MAX_CHECKS = 20000  # motion checks (space.segment calls) before a planner gives up
+BUDGET_S = 60.0  # wall-time safety net of each planner tried (s); MAX_CHECKS is the budget
+MAX_CHECKS = 600  # motion checks (space.segment calls) before a planner gives up (~50-150 per s)
 RANGE_RAD = 1.0  # extension length of the tree planners (L2 over the joints, rad)
 NARROW_RAD = np.pi  # sample within this of the two ends (per joint), inside the joint limits
 SIMPLIFY_STEPS = 60  # maxSteps of each PathSimplifier call (0 would be OMPL's path-length based default)
