@@ -49,6 +49,23 @@ def plate_cell(tmp_path):
     return tmp_path
 
 
+def moved_cell(name: str, dest: Path, dxyz_mm, drpy_deg) -> Path:
+    """The example cell `name` with its body moved by dxyz_mm / drpy_deg (a zero-shot
+    variant of benchmarks/transfer.py), written as dest/cell.yaml with absolute paths."""
+    import yaml
+
+    src = ROOT / "cells" / name
+    data = yaml.safe_load((src / "cell.yaml").read_text())
+    body = data["body"]
+    body["mesh"] = str(src / body["mesh"])
+    body["xyz_mm"] = [round(a + b, 3) for a, b in zip(body["xyz_mm"], dxyz_mm)]
+    body["rpy_deg"] = [round(a + b, 4) for a, b in zip(body["rpy_deg"], drpy_deg)]
+    data["seams"] = [{**s, "file": str(src / s["file"])} for s in data["seams"]]
+    dest.mkdir(parents=True, exist_ok=True)
+    (dest / "cell.yaml").write_text(yaml.safe_dump(data, sort_keys=False))
+    return dest / "cell.yaml"
+
+
 def run_cli(args, capsys=None):
     """Run the console entry point in-process; returns (exit code, stdout, stderr). Without
     capsys (e.g. in module-scoped fixtures) output is captured with redirects."""

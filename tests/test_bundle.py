@@ -21,7 +21,8 @@ import numpy as np
 import pytest
 import torch
 
-from conftest import ROOT, line_seam, run_cli, write_plate, write_seam
+from conftest import ROOT, run_cli
+from test_learn import short_plate
 
 TINY = {"seed": 0, "eval_every": 128, "checkpoint_every": 128,
         "ppo": {"n_envs": 2, "n_steps": 64, "batch_size": 64, "n_epochs": 2}}
@@ -48,14 +49,8 @@ class OpenFile:
 
 
 def _cell(d: Path) -> Path:
-    """A plate 1 m in front of a KR 16 with a 100 mm seam (21 samples)."""
-    d.mkdir(parents=True, exist_ok=True)
-    write_plate(d / "body.stl")
-    write_seam(d / "seam.csv", line_seam(n=11, x0=-50.0, x1=50.0))
-    (d / "cell.yaml").write_text("robot: kr16\n"
-                                 "body: {mesh: body.stl, units: mm, xyz_mm: [1000, 0, 500]}\n"
-                                 "tool: {tcp_mm: [0, 0, 250]}\n"
-                                 "seams: [{file: seam.csv}]\n")
+    """test_learn's plate (a 100 mm seam 1 m in front of a KR 16) with this module's settings."""
+    short_plate(d)
     (d / "tiny.yaml").write_text(json.dumps({k: v for k, v in TINY.items() if k != "seed"}))
     return d
 

@@ -9,9 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import yaml
 
-from conftest import ROOT
+from conftest import ROOT, moved_cell
 from seamgen.units import DEG, MM
 
 V3 = {"dxyz_mm": [-10.01, -3.87, -23.58], "drpy_deg": [-0.751, 0.341, 0.736]}  # transfer.py v3 (seed 0)
@@ -26,17 +25,9 @@ def v3(tmp_path_factory):
     from seamgen.rl.train import learn
     from seamgen.workcell import load_workcell
 
-    src = ROOT / "cells" / "wheel_arch"
-    data = yaml.safe_load((src / "cell.yaml").read_text())
-    body = data["body"]
-    body["mesh"] = str(src / body["mesh"])
-    body["xyz_mm"] = [round(a + b, 3) for a, b in zip(body["xyz_mm"], V3["dxyz_mm"])]
-    body["rpy_deg"] = [round(a + b, 4) for a, b in zip(body["rpy_deg"], V3["drpy_deg"])]
-    data["seams"] = [{**s, "file": str(src / s["file"])} for s in data["seams"]]
     d = tmp_path_factory.mktemp("wheel_arch_v3")
-    (d / "cell.yaml").write_text(yaml.safe_dump(data, sort_keys=False))
-    wc = load_workcell(None, None, d / "cell.yaml")
-    res = learn(wc, TrainConfig(), d / "ckpt", load=src / "policy", force=True)
+    wc = load_workcell(None, None, moved_cell("wheel_arch", d, V3["dxyz_mm"], V3["drpy_deg"]))
+    res = learn(wc, TrainConfig(), d / "ckpt", load=ROOT / "cells" / "wheel_arch" / "policy", force=True)
     assert all(res.gates.values())  # the seam path itself transfers
     scene = CollisionScene(wc.chain, wc.body, wc.cell.tool, cutoff=CUTOFF_M)
     return wc, res.trajectory, FreeSpace(wc, scene, scene.checked_pairs())

@@ -12,9 +12,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import trimesh
-import yaml
 
-from conftest import ROOT, line_seam, write_seam
+from conftest import line_seam, moved_cell, write_seam
 from seamgen.units import DEG, MM
 
 V6 = {"dxyz_mm": [-0.71, 19.47, 21.7], "drpy_deg": [-0.284, 0.143, -0.891]}  # transfer.py v6 (seed 0)
@@ -93,16 +92,8 @@ def v6(tmp_path_factory):
     from seamgen.plan.stage import make_scene
     from seamgen.workcell import load_workcell
 
-    src = ROOT / "cells" / "wheel_arch"
-    data = yaml.safe_load((src / "cell.yaml").read_text())
-    body = data["body"]
-    body["mesh"] = str(src / body["mesh"])
-    body["xyz_mm"] = [round(a + b, 3) for a, b in zip(body["xyz_mm"], V6["dxyz_mm"])]
-    body["rpy_deg"] = [round(a + b, 4) for a, b in zip(body["rpy_deg"], V6["drpy_deg"])]
-    data["seams"] = [{**s, "file": str(src / s["file"])} for s in data["seams"]]
     d = tmp_path_factory.mktemp("wheel_arch_v6")
-    (d / "cell.yaml").write_text(yaml.safe_dump(data, sort_keys=False))
-    wc = load_workcell(None, None, d / "cell.yaml")
+    wc = load_workcell(None, None, moved_cell("wheel_arch", d, V6["dxyz_mm"], V6["drpy_deg"]))
     scene = make_scene(wc)
     return wc, scene, FreeSpace(wc, scene, scene.checked_pairs())
 

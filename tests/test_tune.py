@@ -18,22 +18,16 @@ import warnings
 from pathlib import Path
 
 import pytest
-from conftest import line_seam, run_cli, write_plate, write_seam
+from conftest import run_cli
+from test_learn import short_plate as learn_plate
 
 STEPS = 2048  # one rollout of the default 64 envs x 32 steps
 TUNE = ["--timesteps", STEPS, "--eval-every", 1024]
 
 
 def short_plate(d: Path) -> Path:
-    """A plate 1 m in front of a KR 16 with a 100 mm seam."""
-    d.mkdir(parents=True, exist_ok=True)
-    write_plate(d / "body.stl")
-    write_seam(d / "seam.csv", line_seam(n=11, x0=-50.0, x1=50.0))
-    (d / "cell.yaml").write_text("robot: kr16\n"
-                                 "body: {mesh: body.stl, units: mm, xyz_mm: [1000, 0, 500]}\n"
-                                 "tool: {tcp_mm: [0, 0, 250]}\n"
-                                 "seams: [{file: seam.csv}]\n")
-    return d / "cell.yaml"
+    """test_learn's plate: a 100 mm seam 1 m in front of a KR 16; its cell.yaml."""
+    return learn_plate(d) / "cell.yaml"
 
 
 def load(url: str, name: str = "seamgen"):
