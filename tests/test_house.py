@@ -33,8 +33,9 @@ ROOMS = {
     "report": {"bead", "check", "collision", "motion", "runfolder"},
     "regress": {"check", "program", "rl", "runfolder", "verify", "workcell"},
     "tune": {"cell", "plan", "rl"},
-    "cli": {"cell", "check", "place", "plan", "program", "regress", "report", "rl", "robots", "runfolder", "tune",
-            "verify", "workcell"},
+    "tasks": {"cell", "collision", "geometry", "place", "plan", "runfolder", "workcell"},
+    "cli": {"cell", "check", "place", "plan", "program", "regress", "report", "rl", "robots", "runfolder", "tasks",
+            "tune", "verify", "workcell"},
 }
 
 
