@@ -118,6 +118,10 @@ def learn(
             raise typer.BadParameter(f"--load rolls out the policy with the settings it was trained with: drop {', '.join(given)}")
     cfg = learn_config(config, timesteps, envs, seed, action, eval_every, checkpoint_every, profile, parse_clip(clip))
     wc = load_workcell(body, seam, cell, robot)
+    if init_from is not None:
+        from seamgen.rl.bundle import load_bundle
+
+        load_bundle(init_from)  # a bundle it cannot open is refused before the progress bar starts
     run = out_dir or new_run_path("ppo")
     ckpt = checkpoint_dir(run, out_dir is not None, wc, cfg)
     if load is None and not resume and ckpt.exists():
