@@ -304,12 +304,18 @@ def _dp_ends(step_max, scene, Q, valid, code, kidx, velocity, home, n_circle, sm
     """`_dp_rounds` with each end node asked for a clear run-up past its seam end (runup:
     `_runup_clear` at the start and at the end): RUNUP_SHARES of `length` in turn, at each
     end capped at the most a valid node there has, the first share with a path wins. The
-    last share (0) is the DP without the demand, and its reason is the one returned."""
+    last share (0) is the DP without the demand, and its reason is the one returned. A share
+    that leaves the same end nodes as the one before is not run again (the same DP)."""
     best = [float(r[v].max(initial=0.0)) for r, v in zip(runup, (valid[0], valid[-1]))]
+    tried = None
     for share in RUNUP_SHARES:
         v = valid.copy()
         v[0] &= runup[0] >= min(share * length, best[0]) - 1e-9
         v[-1] &= runup[1] >= min(share * length, best[1]) - 1e-9
+        ends = (v[0].tobytes(), v[-1].tobytes())
+        if ends == tried:
+            continue
+        tried = ends
         res = _dp_rounds(scene, Q, v, code, kidx, step_max, velocity, home, n_circle, smooth, s, max_rounds)
         if res[0] is not None:
             break
