@@ -97,19 +97,23 @@ def test_the_ordered_program_exports_and_verifies(fmt, runs, tmp_path):
     """Five seams, some reversed, in one program: every module re-imports and verifies, the
     bead included (the URScript flow thread looks one dosing lag ahead where the lock seam's
     plate corners slow the robot sharply - docs/formats/urscript.md)."""
-    run = runs["auto"]
-    out = tmp_path / fmt
+    v = _exported_and_verified(runs["auto"], fmt, tmp_path / fmt)
+    assert v["ok"] and v["metrics"]["collisions"] == 0
+
+
+def _exported_and_verified(run, fmt: str, out) -> dict:
+    """`seamgen export RUN --format FMT` + `seamgen verify`, both asserted to exit 0 (RAPID
+    modules also rapidchecker-clean); verify.json."""
     code, _, err = run_cli(["export", run, "--format", fmt, "--out", out])
     assert code == 0, err
     code, _, err = run_cli(["verify", out, "--run", run])
     assert code == 0, err
-    v = json.loads((out / "verify.json").read_text())
-    assert v["ok"] and v["metrics"]["collisions"] == 0
     if fmt == "rapid":
         from test_rapid import rapidchecker_errors
 
         for mod in out.glob("*.mod*"):
             assert rapidchecker_errors(mod.read_text()) == [], mod.name
+    return json.loads((out / "verify.json").read_text())
 
 
 def test_the_report_shows_the_order_and_its_alternatives(runs):
@@ -144,15 +148,5 @@ def test_the_other_robots_station_program_exports_and_verifies(fmt, roof_run, tm
     """The second multi-seam cell, on another robot: every format verifies, bead included."""
     p = _metrics(roof_run)["program"]
     assert len(p["seam_order"]) == 3 and p["cycle_time_s"] <= p["as_given_cycle_time_s"]
-    out = tmp_path / fmt
-    code, _, err = run_cli(["export", roof_run, "--format", fmt, "--out", out])
-    assert code == 0, err
-    code, _, err = run_cli(["verify", out, "--run", roof_run])
-    assert code == 0, err
-    v = json.loads((out / "verify.json").read_text())
+    v = _exported_and_verified(roof_run, fmt, tmp_path / fmt)
     assert v["ok"] and v["metrics"]["collisions"] == 0 and v["metrics"]["bead_deviation_pct"]["max"] <= 5.0
-    if fmt == "rapid":
-        from test_rapid import rapidchecker_errors
-
-        for mod in out.glob("*.mod*"):
-            assert rapidchecker_errors(mod.read_text()) == [], mod.name
