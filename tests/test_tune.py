@@ -224,31 +224,52 @@ def postgres():
 
 
 def test_two_workers_share_one_study_through_postgresql(cell, tmp_path, postgres):
+    """A first worker finishes one trial; then two workers run the study concurrently.
+    Every trial of the two must have seen the first worker's trial (another process's,
+    read through PostgreSQL), whatever the timing; whether they also saw each other's is
+    up to how long their trials take, so each trial's `seen` is checked against the
+    finish times in the storage instead."""
     from optuna.trial import TrialState
 
-    procs = [subprocess.Popen(tune_cmd(cell, tmp_path / f"w{k}", "--trials", 4, "--storage", postgres,
-                                       "--study", "shared"),
-                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for k in range(2)]
+    def worker(k: int, trials: int) -> subprocess.Popen:
+        return subprocess.Popen(tune_cmd(cell, tmp_path / f"w{k}", "--trials", trials, "--storage", postgres,
+                                         "--study", "shared"),
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+    first = worker(0, 1)
+    _, se = first.communicate(timeout=900)
+    assert first.returncode == 0, se
+    procs = [worker(k, 5) for k in (1, 2)]
     outs = [p.communicate(timeout=900) for p in procs]
     for p, (_, se) in zip(procs, outs):
         assert p.returncode == 0, se
     study = load(postgres, "shared")
     done = [t for t in study.trials if t.state in (TrialState.COMPLETE, TrialState.PRUNED)]
-    assert 4 <= len(done) <= 5  # the target, overshot by at most one trial of the other worker
-    workers = {t.user_attrs["worker"] for t in done}
-    assert len(workers) == 2, workers  # both workers ran trials of the one study
-    pids = {str(p.pid) for p in procs}
-    assert {w.rsplit(":", 1)[1] for w in workers} == pids
-    # each worker's sampler drew on trials the other one had finished
-    crossed = [t for t in done if set(t.user_attrs["seen_workers"]) - {t.user_attrs["worker"]}]
-    assert crossed, [(t.number, t.user_attrs["worker"], t.user_attrs["seen_workers"]) for t in done]
+    assert 5 <= len(done) <= 6  # the target, overshot by at most one trial of the other worker
+    by_worker = {}
+    for t in done:
+        by_worker.setdefault(t.user_attrs["worker"], []).append(t)
+    pid = {w: w.rsplit(":", 1)[1] for w in by_worker}
+    assert sorted(pid.values()) == sorted(str(p.pid) for p in (first, *procs))  # all three ran trials
+    (w0,) = [w for w in by_worker if pid[w] == str(first.pid)]
+    assert [t.number for t in by_worker[w0]] == [0]
+    for t in done:
+        if t.number == 0:
+            continue
+        assert w0 in t.user_attrs["seen_workers"], (t.number, t.user_attrs)  # read through the server
+        # `seen` is what the storage held as finished when the trial started: everything that
+        # finished well before, nothing that finished well after (1 s of slack either way)
+        ahead = {u.number: (t.datetime_start - u.datetime_complete).total_seconds() for u in done}
+        settled = {n for n, dt in ahead.items() if dt > 1}
+        possible = {n for n, dt in ahead.items() if dt > -1 and n != t.number}
+        assert settled <= set(t.user_attrs["seen"]) <= possible, (t.number, t.user_attrs["seen"], ahead)
     numbers = sorted(t.number for t in study.trials)
     assert numbers == list(range(len(numbers)))  # one numbering: the storage hands out the trials
     # each worker's best.yaml is the best of the study as it stood when that worker ended
     from seamgen.tune.profile import load_profile
 
     complete = [t for t in done if t.state == TrialState.COMPLETE]
-    for k in range(2):
+    for k in (1, 2):
         text = (tmp_path / f"w{k}" / "best.yaml").read_text()
         number = int(text.split("\n")[1].split(":")[0].removeprefix("# trial "))
         t = study.trials[number]
