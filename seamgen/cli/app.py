@@ -10,13 +10,13 @@ import sys
 
 import typer
 
-from seamgen.cli import check, export, learn, place, plan, policy, regress, report, robots, tasks, tune, verify
+from seamgen.cli import check, export, learn, place, plan, policy, pretrain, regress, report, robots, tasks, tune, verify
 from seamgen.cli.show import line
 from seamgen.errors import SeamgenError
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, help="Brown-field sealing programs from a car-body mesh and seam polylines.")
 for _command in (robots.robots, place.place, plan.plan, learn.learn, check.check, export.export, verify.verify,
-                 report.report, regress.regress, tune.tune, tasks.tasks):
+                 report.report, regress.regress, tune.tune, tasks.tasks, pretrain.pretrain):
     app.command()(_command)
 app.add_typer(policy.app, name="policy")  # seamgen policy convert
 

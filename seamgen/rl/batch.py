@@ -25,7 +25,7 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 from seamgen.geometry.rotations import axis_angle_matrix, rotation_log
 from seamgen.rl.config import EnvConfig
 from seamgen.rl.env import GROUPS, OBS_CLIP, POS_OBS_SCALE, REST_LINKS, ROT_OBS_SCALE, arm_clearance, limit_spin, \
-    make_batch_clearance, spin_range
+    make_batch_clearance, spin_range, SeamEnv
 from seamgen.motion.timing import Limits
 from seamgen.rl.rewards import accel_use, clearance_penalty, joint_accel_term, saturating
 from seamgen.units import DEG, MM
@@ -411,6 +411,8 @@ class BatchSeamEnv(VecEnv):
                                 look.reshape(n, -1), offset, joints, progress, self.prev_action[I],
                                 self.dist[I, :G] / self.cap, direction.reshape(n, 3 * G)], axis=1)
         return np.clip(feats, -OBS_CLIP, OBS_CLIP).astype(np.float32)
+
+    observation_layout = SeamEnv.observation_layout  # the same blocks (self.look, chain, n_groups)
 
     # -- the rest of the VecEnv interface -----------------------------------------------------
     def close(self) -> None:

@@ -99,3 +99,25 @@ class TrainConfig(_Frozen):
     torch_threads: int = Field(1, ge=1)  # the gradient phase is small: one thread per core is fastest
     ppo: PPOConfig = PPOConfig()
     env: EnvConfig = EnvConfig()
+
+
+class PretrainConfig(_Frozen):
+    """`seamgen pretrain`: one policy trained on many generated tasks (seamgen.rl.pretrain,
+    docs/learn.md "Generalists"). `train` holds the PPO and env settings; its `timesteps`,
+    `eval_every` and `checkpoint_every` are not used (the budget is counted here)."""
+
+    robot: Literal["kr16"] = "kr16"  # the task generator places a KR 16
+    tool: Literal["gun", "lance"] = "gun"  # gun: the default sealing gun; lance: the cranked lance
+    families: Optional[tuple[str, ...]] = None  # default: every family of the tool
+    train_per_family: int = Field(8, ge=1)  # tasks of the train split per family
+    val_per_family: int = Field(2, ge=1)  # tasks of the validation split per family
+    tasks_per_round: int = Field(4, ge=1)  # tasks trained side by side (ppo.n_envs split evenly)
+    round_steps: int = Field(8192, ge=1)  # env steps between task draws (a multiple of the rollout)
+    timesteps: int = Field(262_144, ge=1)  # the whole budget
+    eval_every_rounds: int = Field(4, ge=1)  # validation (every validation task) every this many rounds
+    # curriculum: the draw starts from the shortest `curriculum_start` share of the pool (by
+    # seam length) and widens linearly to all of it at `curriculum_full` of the budget
+    curriculum_start: float = Field(0.4, gt=0, le=1)
+    curriculum_full: float = Field(0.6, ge=0, le=1)
+    seed: int = 0
+    train: TrainConfig = TrainConfig()

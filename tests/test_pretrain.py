@@ -1,0 +1,133 @@
+"""seamgen pretrain: the task mix env, the curriculum draw, a tiny generalist trained,
+resumed and written as a bundle, and the CLI's refusals (exit 2, one line)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from tests.conftest import run_cli
+
+# a tiny budget: 8 envs (4 per task) x 16 steps = 128-step rollouts, rounds of 256 steps
+TINY = {"families": ("panel", "ditch"), "train_per_family": 1, "val_per_family": 1, "tasks_per_round": 2,
+        "round_steps": 256, "eval_every_rounds": 1,
+        "train": {"ppo": {"n_envs": 8, "n_steps": 16, "batch_size": 64, "n_epochs": 2}}}
+
+
+@pytest.fixture(scope="module")
+def built():
+    """The tiny pool's train tasks, built with 4 envs each."""
+    from seamgen.rl.config import PretrainConfig
+    from seamgen.rl.pretrain import build_task
+    from seamgen.tasks.pool import pool
+
+    cfg = PretrainConfig.model_validate({**TINY, "timesteps": 512})
+    tasks, _ = pool(list(cfg.families), "train", 1)
+    return cfg, [build_task(t, cfg, 4) for t in tasks]
+
+
+def test_the_mix_steps_each_task_as_it_would_step_alone(built):
+    """Two tasks in one TaskMixEnv give, env for env, the observations, rewards and ends of
+    the two BatchSeamEnvs stepped on their own with the same seeds and actions."""
+    from seamgen.rl.batch import BatchSeamEnv
+    from seamgen.rl.taskmix import TaskMixEnv
+
+    cfg, tasks = built
+    alone = [BatchSeamEnv(t.wc, t.env.starts, 4, cfg.train.env, clearance=t.env.clearance) for t in tasks]
+    mix = TaskMixEnv([t.env for t in tasks])
+    assert mix.num_envs == 8
+    mix.seed(5)
+    for k, e in enumerate(alone):
+        e.seed(5 + 4 * k)
+    o_mix = mix.reset()
+    o_alone = np.concatenate([e.reset() for e in alone])
+    np.testing.assert_array_equal(o_mix, o_alone)
+    rng = np.random.default_rng(0)
+    ends = 0
+    for _ in range(400):
+        a = rng.uniform(-1, 1, (8, 6)).astype(np.float32)
+        o1, r1, d1, i1 = mix.step(a)
+        parts = [e.step(a[4 * k:4 * k + 4]) for k, e in enumerate(alone)]
+        np.testing.assert_array_equal(o1, np.concatenate([p[0] for p in parts]))
+        np.testing.assert_array_equal(r1, np.concatenate([p[1] for p in parts]))
+        np.testing.assert_array_equal(d1, np.concatenate([p[2] for p in parts]))
+        infos = [i for p in parts for i in p[3]]
+        for x, y in zip(i1, infos):
+            assert ("terminal_observation" in x) == ("terminal_observation" in y)
+        ends += int(d1.sum())
+    assert ends > 0  # random actions end episodes: the auto-resets were compared too
+
+
+def test_a_mix_refuses_tasks_of_other_spaces_or_sizes(built):
+    from seamgen.rl.taskmix import TaskMixEnv
+
+    _, tasks = built
+    mix = TaskMixEnv([t.env for t in tasks])
+    with pytest.raises(ValueError, match="envs"):
+        mix.set_tasks([tasks[0].env])
+
+
+def test_the_curriculum_starts_from_the_shortest_seams_and_is_seeded():
+    from types import SimpleNamespace
+
+    from seamgen.rl.config import PretrainConfig
+    from seamgen.rl.pretrain import draw
+
+    pool = [SimpleNamespace(name=f"t{k}", length_m=float(k + 1)) for k in range(10)]
+    cfg = PretrainConfig(tasks_per_round=2, round_steps=1000, timesteps=10_000, curriculum_start=0.3,
+                         curriculum_full=0.5)
+    first = [draw(pool, cfg, r) for r in range(3)]
+    assert all(set(d) <= {0, 1, 2} for d in first[:1])  # round 0: the shortest 30 %
+    assert draw(pool, cfg, 1) == draw(pool, cfg, 1)  # seeded by (seed, round)
+    late = {k for r in range(5, 10) for k in draw(pool, cfg, r)}
+    assert max(late) > 5  # after half the budget the whole pool is drawn from
+    other = PretrainConfig(tasks_per_round=2, round_steps=1000, timesteps=10_000, seed=1)
+    assert [draw(pool, other, r) for r in range(6)] != [draw(pool, cfg, r) for r in range(6)]
+
+
+def test_pretrain_writes_a_generalist_bundle_and_resumes(tmp_path):
+    """512 steps, then resumed to 768: the bundle's meta.json holds the generalist block
+    (robot, tool, families, tasks, budget, curve, best scores); the resumed run continues
+    from the checkpoint's step instead of starting again; the bundle loads and acts."""
+    from seamgen.rl.bundle import load_bundle, load_policy
+    from seamgen.rl.config import PretrainConfig
+    from seamgen.rl.pretrain import pretrain
+
+    out, ckpt = tmp_path / "policy", tmp_path / ".policy.ckpt"
+    res = pretrain(PretrainConfig.model_validate({**TINY, "timesteps": 512}), out, ckpt)
+    assert res.timesteps == 512
+    meta = json.loads((out / "meta.json").read_text())
+    g = meta["generalist"]
+    assert g["robot"] == "kr16" and g["tool"] == "gun" and g["families"] == ["panel", "ditch"]
+    assert sorted(g["train_tasks"]) == ["ditch-0", "panel-0"] and sorted(g["validation_tasks"]) == ["ditch-10000",
+                                                                                                    "panel-10000"]
+    assert [c[0] for c in g["curve"]] == [0, 256, 512]  # validated at the start and every round
+    assert set(g["best"]["tasks"]) == {"ditch-10000", "panel-10000"}
+    assert g["budget"]["timesteps"] == 512 and meta["inputs"] == {}
+    assert 0.0 <= g["best"]["pass_rate"] <= 1.0
+    res2 = pretrain(PretrainConfig.model_validate({**TINY, "timesteps": 768}), out, ckpt, resume=True)
+    assert res2.timesteps == 768
+    g2 = json.loads((out / "meta.json").read_text())["generalist"]
+    assert [c[0] for c in g2["curve"]] == [0, 256, 512, 768]  # the first run's curve kept, no step repeated
+    b = load_bundle(out)
+    policy, norm = load_policy(b)
+    obs = np.zeros((1, b.meta["spec"]["observation_shape"][0]), np.float32)
+    a, _ = policy.predict(norm.normalize_obs(obs), deterministic=True)
+    assert a.shape == (1, 6)
+
+
+@pytest.mark.parametrize("args, what", [
+    (["--robot", "kr210"], "--robot"),
+    (["--tool", "brush"], "--tool"),
+    (["--tool", "gun", "--families", "arch"], "--families"),
+    (["--families", "panel,hoop"], "--families"),
+    (["--tasks-per-round", "3"], "--tasks-per-round"),
+])
+def test_bad_pretrain_options_are_one_line_exit_2(tmp_path, args, what):
+    code, _, err = run_cli(["pretrain", "--out", tmp_path / "p", "--timesteps", 256, *args])
+    assert code == 2, err
+    lines = [x for x in err.strip().splitlines() if x.strip()]
+    assert len(lines) == 1 and what in lines[0] and "Traceback" not in err, err
+    assert not (tmp_path / "p").exists()
