@@ -22,17 +22,27 @@ def tune(
     seed: int = typer.Option(0, "--seed", help="Training seed of every trial and the sampler's seed"),
     eval_every: Optional[int] = typer.Option(None, "--eval-every", min=1, help="Steps between evaluations (default 8192)"),
     out_dir: Path = typer.Option(..., "--out", help="Folder of study.db (SQLite), best.yaml and study.html"),
+    ray: Optional[str] = typer.Option(None, "--ray", metavar="ADDRESS",
+                                      help="Run the workers as Ray tasks: 'local' (a Ray on this machine), 'auto' or "
+                                           "HEAD:6379 (a cluster, with a PostgreSQL --storage; docs/cluster.md)"),
+    workers: Optional[int] = typer.Option(None, "--workers", min=1, help="Ray tasks of the study (default: the "
+                                          "cluster's CPUs); needs --ray"),
     heartbeat_s: int = typer.Option(10, "--heartbeat-s", min=1, hidden=True, help="Seconds between heartbeats"),
 ):
     """Tune the PPO settings on a cell: TPE sampler, median pruner, objective = training wall
     seconds to the gates (then quality); writes DIR/best.yaml (for `learn --profile`) and
     DIR/study.html."""
-    from seamgen.tune.study import run_study
+    from seamgen.errors import SeamgenError
+    from seamgen.tune.study import fan_out_study, run_study
     from seamgen.workcell import load_workcell
 
+    if workers is not None and ray is None:
+        raise SeamgenError("needs --ray (use --ray local on one machine)", "--workers")
     wc = load_workcell(body, seam, cell)
-    res = run_study(wc, out_dir, trials, storage=storage, study_name=study, timesteps=timesteps, seed=seed,
-                    eval_every=eval_every, heartbeat_s=heartbeat_s, log=line)
+    opts = dict(storage=storage, study_name=study, timesteps=timesteps, seed=seed, eval_every=eval_every,
+                heartbeat_s=heartbeat_s, log=line)
+    res = (run_study(wc, out_dir, trials, **opts) if ray is None
+           else fan_out_study(wc, out_dir, trials, ray, workers, **opts))
     counts = ", ".join(f"{n} {k.lower()}" for k, n in sorted(res.counts.items()))
     out.print(f"study {study!r} ({res.storage}): {counts}", markup=False, highlight=False, soft_wrap=True)
     if res.best is None:

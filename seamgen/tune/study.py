@@ -16,7 +16,10 @@ Sampler: TPE (independent, constant liar for the trials still running elsewhere)
 random state is seeded per trial by (seed, trial number): one worker's study is
 reproducible, and concurrent workers never draw the same start-up points. The first trial
 of a new study is the default settings (PPOConfig), so the study holds its own baseline.
-Pruner: the median pruner on the interim J of every periodic evaluation (objective.py)."""
+Pruner: the median pruner on the interim J of every periodic evaluation (objective.py).
+
+Ray (`fan_out_study`, docs/cluster.md): the worker loop as K Ray tasks against one storage;
+the driver makes the study first and writes best.yaml and study.html when all are done."""
 
 from __future__ import annotations
 
@@ -36,6 +39,8 @@ HEARTBEAT_S = 10  # seconds between a worker's heartbeats
 GRACE_BEATS = 6  # a running trial without a beat for this many intervals is a dead worker's
 PRUNER_STARTUP_TRIALS = 2  # no pruning before this many trials have finished
 CHECKPOINT_NEVER = 10**9  # trials keep no resumable checkpoints (a killed trial is re-drawn)
+SQLITE_BUSY_S = 60.0  # how long an SQLite writer waits for another worker's lock (sqlite3's default: 5 s)
+WORKERS = "workers"  # DIR/workers/k: the temporary checkpoints of Ray task k (fan_out_study)
 
 
 class StudyError(SeamgenError):
@@ -65,13 +70,15 @@ def shown_url(url: str) -> str:
 def open_storage(url: str, heartbeat_s: int = HEARTBEAT_S, given: str | None = None):
     """An Optuna RDBStorage with heartbeats, or a StudyError naming the URL as `given` (one
     line). Workers that create the schema of an empty database at the same moment race: the
-    loser retries."""
+    loser retries. SQLite: a writer waits up to SQLITE_BUSY_S for another process's lock."""
     import sqlalchemy.exc
     from optuna.storages import RDBStorage
 
+    engine = {"connect_args": {"timeout": SQLITE_BUSY_S}} if url.startswith("sqlite") else None
     for attempt in range(4):
         try:
-            return RDBStorage(url, heartbeat_interval=heartbeat_s, grace_period=GRACE_BEATS * heartbeat_s)
+            return RDBStorage(url, engine_kwargs=engine, heartbeat_interval=heartbeat_s,
+                              grace_period=GRACE_BEATS * heartbeat_s)
         except (sqlalchemy.exc.SQLAlchemyError, ImportError, ValueError) as e:
             race = isinstance(e, (sqlalchemy.exc.IntegrityError, sqlalchemy.exc.ProgrammingError)) or \
                 "already exists" in str(e)
@@ -150,22 +157,21 @@ def _states(study) -> dict[str, int]:
     return out
 
 
-def run_study(wc, out: Path, trials: int, storage: str | None = None, study_name: str = "seamgen",
-              timesteps: int | None = None, seed: int = 0, eval_every: int | None = None,
-              heartbeat_s: int = HEARTBEAT_S, log: Callable[[str], None] = lambda s: None) -> StudyOutcome:
-    """Run this worker's share of the study (module docstring), then write out/best.yaml
-    and out/study.html from every trial of the study."""
+FINISHED = ("COMPLETE", "PRUNED")  # the trial states that count towards --trials
+
+
+def open_study(wc, out: Path, trials: int, storage: str | None = None, study_name: str = "seamgen",
+               timesteps: int | None = None, seed: int = 0, eval_every: int | None = None,
+               heartbeat_s: int = HEARTBEAT_S, log: Callable[[str], None] = lambda s: None):
+    """The study at `storage` (default: SQLite in out/study.db), created when new with the
+    default settings as its first trial, checked against this worker's budget and cell, the
+    running trials of dead workers marked failed. Returns (study, storage URL, TrainConfig
+    of the trials, how many trials it marked failed)."""
     import optuna
     from optuna.exceptions import ExperimentalWarning
-    from optuna.study import MaxTrialsCallback
-    from optuna.trial import TrialState
 
-    from seamgen.plan.common import check_reachable
-    from seamgen.plan.stage import make_scene
     from seamgen.rl.bundle import input_hashes
     from seamgen.rl.config import TrainConfig
-    from seamgen.rl.env import start_configs
-    from seamgen.tune.html import study_html
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     warnings.filterwarnings("ignore", category=ExperimentalWarning)
@@ -175,7 +181,6 @@ def run_study(wc, out: Path, trials: int, storage: str | None = None, study_name
     base = {"seed": seed, "checkpoint_every": CHECKPOINT_NEVER}
     base.update({k: v for k, v in (("timesteps", timesteps), ("eval_every", eval_every)) if v is not None})
     cfg = TrainConfig.model_validate(base)
-    finished = (TrialState.COMPLETE, TrialState.PRUNED)
     st = open_storage(url, heartbeat_s, given=storage)
     study = optuna.create_study(storage=st, study_name=study_name, direction="minimize", load_if_exists=True,
                                 sampler=tpe_sampler(seed, max(2, min(10, trials // 2))),
@@ -189,27 +194,115 @@ def run_study(wc, out: Path, trials: int, storage: str | None = None, study_name
         log(f"marked {stale} trial(s) of dead workers failed")
     if not study.get_trials(deepcopy=False):
         study.enqueue_trial(DEFAULT_PARAMS, user_attrs={"default": True})
-    done = len(study.get_trials(deepcopy=False, states=finished))
-    if done < trials:
-        log(f"study {study_name!r} at {shown_url(url)}: {done} of {trials} trials finished")
-        check_reachable(wc)
-        scene = make_scene(wc)
-        ctx = TrialContext(wc, scene, start_configs(wc, scene, cfg.env), cfg.model_dump(mode="json"), out, log=log)
-        study.optimize(lambda trial: run_trial(trial, ctx), n_trials=None, gc_after_trial=False,
-                       callbacks=[MaxTrialsCallback(trials, states=finished)])
-    else:
-        log(f"study {study_name!r} already has {done} finished trials (target {trials})")
+    return study, url, cfg, stale
+
+
+def _missing(study, url: str, trials: int, log: Callable[[str], None]) -> bool:
+    """Whether the study holds fewer than `trials` finished trials (and say so)."""
+    done = sum(n for s, n in _states(study).items() if s in FINISHED)
+    if done >= trials:
+        log(f"study {study.study_name!r} already has {done} finished trials (target {trials})")
+        return False
+    log(f"study {study.study_name!r} at {shown_url(url)}: {done} of {trials} trials finished")
+    return True
+
+
+def work(study, wc, cfg, out: Path, trials: int, log: Callable[[str], None] = lambda s: None) -> None:
+    """The worker loop: trials (their checkpoints in `out`) until the study holds `trials`
+    finished ones, whoever finishes them."""
+    from optuna.study import MaxTrialsCallback
+    from optuna.trial import TrialState
+
+    from seamgen.plan.common import check_reachable
+    from seamgen.plan.stage import make_scene
+    from seamgen.rl.env import start_configs
+
+    check_reachable(wc)
+    scene = make_scene(wc)
+    ctx = TrialContext(wc, scene, start_configs(wc, scene, cfg.env), cfg.model_dump(mode="json"), Path(out), log=log)
+    study.optimize(lambda trial: run_trial(trial, ctx), n_trials=None, gc_after_trial=False,
+                   callbacks=[MaxTrialsCallback(trials, states=tuple(TrialState[s] for s in FINISHED))])
+
+
+def outcome(study, out: Path, url: str, stale: int) -> StudyOutcome:
+    """Write out/best.yaml and out/study.html from every trial of the study; its outcome."""
+    from optuna.trial import TrialState
+
+    from seamgen.tune.html import study_html
+
     complete = study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
     best = min(complete, key=lambda t: t.value) if complete else None
     best_path = None
     if best is not None:
-        best_path = out / BEST_YAML
+        best_path = Path(out) / BEST_YAML
         atomic_write_text(best_path, profile_text(settings_of(best.params), _comments(study, best, shown_url(url))))
-    html = out / STUDY_HTML
+    html = Path(out) / STUDY_HTML
     atomic_write_text(html, study_html(study, best))
     defaults = [t for t in complete if t.user_attrs.get("default")]
     return StudyOutcome(study, shown_url(url), _states(study), stale, best, best_path, html,
                         defaults[0].value if defaults else None)
+
+
+def run_study(wc, out: Path, trials: int, storage: str | None = None, study_name: str = "seamgen",
+              timesteps: int | None = None, seed: int = 0, eval_every: int | None = None,
+              heartbeat_s: int = HEARTBEAT_S, log: Callable[[str], None] = lambda s: None) -> StudyOutcome:
+    """Run this worker's share of the study (module docstring), then write out/best.yaml
+    and out/study.html from every trial of the study."""
+    study, url, cfg, stale = open_study(wc, out, trials, storage, study_name, timesteps, seed, eval_every,
+                                        heartbeat_s, log)
+    if _missing(study, url, trials, log):
+        work(study, wc, cfg, out, trials, log)
+    return outcome(study, out, url, stale)
+
+
+def study_worker(k: int, wc, out: Path, trials: int, storage: str, **study) -> dict:
+    """Ray task k of fan_out_study: the worker loop against `storage` (a URL) with its
+    checkpoints in out/workers/k; returns plain data: how many trials it marked failed and
+    its log lines (a Ray worker's output does not reach the driver)."""
+    import socket
+
+    lines: list[str] = []
+    sub = Path(out) / WORKERS / str(k)
+    try:
+        sub.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise StudyError(f"cannot make the worker folder on {socket.gethostname()}: {e.strerror or e}", sub) from None
+    st, url, cfg, stale = open_study(wc, sub, trials, storage, log=lines.append, **study)
+    if _missing(st, url, trials, lines.append):
+        work(st, wc, cfg, sub, trials, lines.append)
+    return {"stale": stale, "log": lines}
+
+
+def fan_out_study(wc, out: Path, trials: int, ray: str, workers: int | None = None, storage: str | None = None,
+                  study_name: str = "seamgen", timesteps: int | None = None, seed: int = 0,
+                  eval_every: int | None = None, heartbeat_s: int = HEARTBEAT_S,
+                  log: Callable[[str], None] = lambda s: None) -> StudyOutcome:
+    """run_study with the worker loop in `workers` Ray tasks at `ray` (default: one per CPU
+    of the cluster), all on one storage; then out/best.yaml and out/study.html of the whole
+    study. The study (its budget, its default-settings trial) is made here before any task
+    starts, so that the tasks only join it. SQLite storage only with ray="local" (one machine)."""
+    from functools import partial
+
+    from seamgen.regress.cluster import LOCAL, ClusterError, fan_out, session
+
+    out = Path(out).resolve()  # absolute: a Ray worker's working directory is not ours
+    url = storage_url(storage, out)
+    if url.startswith("sqlite") and ray != LOCAL:
+        raise ClusterError(f"the workers on other machines cannot share a SQLite file ({shown_url(url)}): "
+                           "give --storage postgresql://USER:PASSWORD@HOST:PORT/DB (or use --ray local)")
+    with session(ray) as r:  # a bad address or a missing Ray fails before the storage is touched
+        study, url, _, stale = open_study(wc, out, trials, storage, study_name, timesteps, seed, eval_every,
+                                          heartbeat_s, log)
+        if _missing(study, url, trials, log):
+            k = workers or max(1, int(r.cluster_resources().get("CPU", 1)))
+            log(f"{k} worker(s) as Ray tasks at {ray}")
+            task = partial(study_worker, wc=wc, out=out, trials=trials, storage=url, study_name=study_name,
+                           timesteps=timesteps, seed=seed, eval_every=eval_every, heartbeat_s=heartbeat_s)
+            for i, res in enumerate(fan_out(task, range(k), ray)):
+                stale += res["stale"]
+                for ln in res["log"]:
+                    log(f"worker {i}: {ln}")
+    return outcome(study, out, url, stale)
 
 
 def _comments(study, best, url: str) -> list[str]:
