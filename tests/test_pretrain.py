@@ -87,18 +87,29 @@ def test_the_curriculum_starts_from_the_shortest_seams_and_is_seeded():
     assert [draw(pool, other, r) for r in range(6)] != [draw(pool, cfg, r) for r in range(6)]
 
 
-def test_pretrain_writes_a_generalist_bundle_and_resumes(tmp_path):
-    """512 steps, then resumed to 768: the bundle's meta.json holds the generalist block
-    (robot, tool, families, tasks, budget, curve, best scores); the resumed run continues
-    from the checkpoint's step instead of starting again; the bundle loads and acts."""
-    from seamgen.rl.bundle import load_bundle, load_policy
+@pytest.fixture(scope="module")
+def generalist(tmp_path_factory):
+    """A tiny generalist: 512 steps, then resumed to 768 (both results), in a folder that
+    $SEAMGEN_POLICIES can name."""
     from seamgen.rl.config import PretrainConfig
     from seamgen.rl.pretrain import pretrain
 
-    out, ckpt = tmp_path / "policy", tmp_path / ".policy.ckpt"
-    res = pretrain(PretrainConfig.model_validate({**TINY, "timesteps": 512}), out, ckpt)
-    assert res.timesteps == 512
-    meta = json.loads((out / "meta.json").read_text())
+    root = tmp_path_factory.mktemp("policies")
+    out, ckpt = root / "tiny-gun", root.parent / ".tiny-gun.ckpt"
+    first = pretrain(PretrainConfig.model_validate({**TINY, "timesteps": 512}), out, ckpt)
+    meta1 = json.loads((out / "meta.json").read_text())
+    second = pretrain(PretrainConfig.model_validate({**TINY, "timesteps": 768}), out, ckpt, resume=True)
+    return root, out, first, meta1, second
+
+
+def test_pretrain_writes_a_generalist_bundle_and_resumes(generalist):
+    """The bundle's meta.json holds the generalist block (robot, tool, families, tasks,
+    budget, curve, best scores); the resumed run continues from the checkpoint's step
+    instead of starting again; the bundle loads and acts."""
+    from seamgen.rl.bundle import load_bundle, load_policy
+
+    _, out, first, meta, second = generalist
+    assert first.timesteps == 512
     g = meta["generalist"]
     assert g["robot"] == "kr16" and g["tool"] == "gun" and g["families"] == ["panel", "ditch"]
     assert sorted(g["train_tasks"]) == ["ditch-0", "panel-0"] and sorted(g["validation_tasks"]) == ["ditch-10000",
@@ -107,8 +118,7 @@ def test_pretrain_writes_a_generalist_bundle_and_resumes(tmp_path):
     assert set(g["best"]["tasks"]) == {"ditch-10000", "panel-10000"}
     assert g["budget"]["timesteps"] == 512 and meta["inputs"] == {}
     assert 0.0 <= g["best"]["pass_rate"] <= 1.0
-    res2 = pretrain(PretrainConfig.model_validate({**TINY, "timesteps": 768}), out, ckpt, resume=True)
-    assert res2.timesteps == 768
+    assert second.timesteps == 768
     g2 = json.loads((out / "meta.json").read_text())["generalist"]
     assert [c[0] for c in g2["curve"]] == [0, 256, 512, 768]  # the first run's curve kept, no step repeated
     b = load_bundle(out)
@@ -116,6 +126,74 @@ def test_pretrain_writes_a_generalist_bundle_and_resumes(tmp_path):
     obs = np.zeros((1, b.meta["spec"]["observation_shape"][0]), np.float32)
     a, _ = policy.predict(norm.normalize_obs(obs), deterministic=True)
     assert a.shape == (1, 6)
+
+
+def _plate(d, extra: str = "", tool: str = "{tcp_mm: [0, 0, 250]}", robot: str = "kr16"):
+    from tests.test_learn import short_plate
+
+    short_plate(d)
+    text = (d / "cell.yaml").read_text().replace("tool: {tcp_mm: [0, 0, 250]}", f"tool: {tool}")
+    (d / "cell.yaml").write_text(text.replace("robot: kr16", f"robot: {robot}") + extra)
+    return d / "cell.yaml"
+
+
+def test_learn_rolls_the_fitting_generalist_out_zero_shot(generalist, tmp_path, monkeypatch):
+    root, out, *_ = generalist
+    monkeypatch.setenv("SEAMGEN_POLICIES", str(root))
+    code, so, err = run_cli(["learn", "--cell", _plate(tmp_path / "c"), "--out", tmp_path / "run"])
+    assert code == 0, err
+    m = json.loads((tmp_path / "run" / "metrics.json").read_text())
+    assert m["train"]["source"] == "zero-shot" and m["train"]["timesteps"] == 0
+    assert m["train"]["policy"]["name"] == "tiny-gun"
+    assert m["train"]["policy"]["sha256"] == json.loads((out / "meta.json").read_text())["files"]["model.safetensors"]
+    assert "zero-shot: generalist 'tiny-gun' passed every gate" in err
+    assert (tmp_path / "run" / "policy" / "meta.json").is_file()
+
+
+def test_a_failing_zero_shot_is_fine_tuned_within_its_budget_then_exit_1(generalist, tmp_path, monkeypatch):
+    """A clearance the plate cannot give (400 mm): the zero-shot run fails, the fine-tune
+    stops at its 3 s wall budget long before its 40,960 steps, and learn exits 1 pointing
+    to the search planner."""
+    root, *_ = generalist
+    monkeypatch.setenv("SEAMGEN_POLICIES", str(root))
+    cell = _plate(tmp_path / "c", extra="process: {clearance_mm: 400}\n")
+    code, so, err = run_cli(["learn", "--cell", cell, "--budget-s", 3, "--out", tmp_path / "run"])
+    assert code == 1, err
+    assert "zero-shot: generalist 'tiny-gun' failed" in err and "--planner search" in err
+    m = json.loads((tmp_path / "run" / "metrics.json").read_text())
+    t = m["train"]
+    assert t["source"] == "fine-tune" and t["stopped_at_budget"] and t["budget_s"] == 3.0
+    assert 0 < t["timesteps"] < 40_960 and t["zero_shot_failed"]
+    assert t["policy"]["name"] == "tiny-gun"
+
+
+def test_no_fitting_generalist_trains_from_scratch_and_says_so(generalist, tmp_path, monkeypatch):
+    root, *_ = generalist
+    monkeypatch.setenv("SEAMGEN_POLICIES", str(root))
+    cell = _plate(tmp_path / "c", tool="{tcp_mm: [0, 0, 200]}")
+    code, so, err = run_cli(["learn", "--cell", cell, "--timesteps", 256, "--config", tmp_path / "c" / "tiny.yaml",
+                             "--out", tmp_path / "run"])
+    assert code == 0, err
+    assert "no shipped generalist fits this robot and tool" in err and "tcp_mm" not in err
+    assert "training from scratch" in err
+    m = json.loads((tmp_path / "run" / "metrics.json").read_text())
+    assert m["train"]["source"] == "scratch" and m["train"]["timesteps"] >= 256
+
+
+@pytest.mark.parametrize("tool, robot, words", [
+    ("{tcp_mm: [0, 0, 200]}", "kr16", ["gun", "TCP [0.0, 0.0, 250.0]", "TCP [0.0, 0.0, 200.0]"]),
+    ("{tcp_mm: [0, 0, 250]}", "irb140", ["'kr16'", "'irb140'"]),
+])
+def test_a_generalist_for_another_robot_or_tool_is_refused_naming_both(generalist, tmp_path, tool, robot, words):
+    _, out, *_ = generalist
+    code, _, err = run_cli(["learn", "--cell", _plate(tmp_path / "c", tool=tool, robot=robot), "--load", out,
+                            "--out", tmp_path / "run"])
+    assert code == 2, err
+    lines = [x for x in err.strip().splitlines() if x.strip()]
+    assert len(lines) == 1 and "does not fit this cell" in lines[0], err
+    for w in words:
+        assert w in lines[0], (w, lines[0])
+    assert not (tmp_path / "run").exists()
 
 
 @pytest.mark.parametrize("args, what", [

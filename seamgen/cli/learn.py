@@ -8,7 +8,7 @@ from typing import Optional
 
 import typer
 
-from seamgen.cli.show import err, exit_if_seams_failed, out, print_metrics
+from seamgen.cli.show import LibraryDefault, err, exit_if_seams_failed, line, out, print_metrics
 
 
 class ActionName(str, Enum):
@@ -93,9 +93,14 @@ def learn(
     tensorboard: Optional[Path] = typer.Option(None, "--tensorboard", help="Write TensorBoard logs to this folder"),
     clip: Optional[str] = typer.Option(None, "--clip", help="PPO clip range: fixed (default, 0.2), adaptive "
                                        "(steered by the KL of each update) or a fixed value, e.g. 0.15"),
+    from_scratch: bool = typer.Option(False, "--from-scratch", help="Train a new policy for this cell instead of "
+                                      "starting from the generalist that fits the robot and tool"),
+    budget_s: float = typer.Option(LibraryDefault("seamgen.rl.train", "FINE_TUNE_BUDGET_S"), "--budget-s", min=1,
+                                   help="Wall seconds of the fine-tune when the generalist's zero-shot run fails a gate"),
 ):
-    """Train (or --load) the moving-target PPO agent and roll it out into the joint path;
-    writes RUN/cell.yaml, trajectory.npz, metrics.json and policy/."""
+    """Roll out the generalist policy that fits the robot and tool (zero-shot), fine-tune it
+    if a gate fails; or train (--from-scratch) or --load a policy; writes RUN/cell.yaml,
+    trajectory.npz, metrics.json and policy/."""
     import shutil
 
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
@@ -134,16 +139,24 @@ def learn(
         def progress(done: int, total: int, status: str) -> None:
             bar.update(task, completed=done, total=total, status=status)
 
+        generalist = not from_scratch and load is None and init_from is None and not resume
         result = run_learn(wc, cfg, ckpt, load=load, init_from=init_from, resume=resume, force=force,
-                           progress=progress, tensorboard=tensorboard)
+                           progress=progress, tensorboard=tensorboard, generalist=generalist, budget_s=float(budget_s),
+                           note=lambda s: bar.console.print(s, markup=False, highlight=False, soft_wrap=True))
     write_run(run, cell_to_yaml_dict(wc.cell), result.trajectory, result.metrics, extra_dirs={"policy": result.bundle_dir},
               setup=wc.setup)
     if load is None:
         shutil.rmtree(ckpt, ignore_errors=True)
     print_metrics(result.metrics)
     tr = result.train
-    if load is None:
-        out.print(f"trained {tr['timesteps']} steps in {tr['wall_s']:.0f} s ({tr['steps_per_s']:.0f} steps/s), "
-                  f"best at step {tr['best_step']}")
+    if tr["source"] in ("scratch", "fine-tune"):
+        out.print(f"{'fine-tuned' if tr['source'] == 'fine-tune' else 'trained'} {tr['timesteps']} steps in "
+                  f"{tr['wall_s']:.0f} s ({tr['steps_per_s']:.0f} steps/s), best at step {tr['best_step']}"
+                  + (" (stopped at the wall budget)" if tr.get("stopped_at_budget") else ""))
+    elif tr["source"] == "zero-shot":
+        out.print(f"zero-shot: generalist {tr['policy']['name']}, no training")
     out.print(f"run folder: {run}")
+    if not result.ok and tr["source"] == "fine-tune":
+        line("the fine-tuned generalist still fails; a global search may find a path: seamgen plan BODY SEAM "
+             "--planner search (or seamgen learn --from-scratch)")
     exit_if_seams_failed(result.gates, result.metrics)

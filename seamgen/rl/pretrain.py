@@ -160,7 +160,7 @@ def pretrain(cfg: PretrainConfig, out: Path, ckpt_dir: Path, resume: bool = Fals
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
     from seamgen.rl.aclip import AdaptiveClipPPO
-    from seamgen.rl.bundle import load_weights_into, make_meta, read_obs_stats, read_weights, save_bundle
+    from seamgen.rl.bundle import load_weights_into, make_meta, read_obs_stats, read_weights, robot_hash, save_bundle
     from seamgen.rl.bundle import vecnormalize_from_stats
     from seamgen.rl.taskmix import TaskMixEnv
     from seamgen.rl.train import BEST, LAST, MODEL, STATE, VECNORM, _ppo_kwargs, _save, last_checkpoint
@@ -270,7 +270,8 @@ def pretrain(cfg: PretrainConfig, out: Path, ckpt_dir: Path, resume: bool = Fals
     steps = int(model.num_timesteps) - (resumed_from or 0)
     ref = pool[0]
     gen = {
-        "robot": cfg.robot, "tool": cfg.tool, "tool_geometry": ref.wc.cell.tool.model_dump(mode="json"),
+        "robot": cfg.robot, "robot_hash": robot_hash(ref.wc.robot.resolved_urdf), "tool": cfg.tool,
+        "tool_geometry": ref.wc.cell.tool.model_dump(mode="json"),
         "families": names, "train_tasks": [t.name for t in pool], "validation_tasks": [t.name for t in val],
         "skipped": skipped + skipped_val, "pretrain": cfg.model_dump(mode="json"),
         "budget": {"timesteps": int(model.num_timesteps), "wall_s": round(wall(), 1), "setup_s": round(setup_s, 1)},

@@ -35,6 +35,7 @@ from seamgen.rl.rollout import batch_eval, quick_eval, sb3_batch_policy, sb3_pol
 LAST, BEST, STATE = "last", "best", "state.json"
 MODEL, VECNORM = WEIGHTS, OBSNORM  # the file names of a checkpoint (those of a bundle)
 PROGRESS_EVERY = 512  # steps between progress reports
+FINE_TUNE_BUDGET_S = 60.0  # wall seconds of a fine-tune from a generalist (seamgen learn --budget-s)
 
 Progress = Callable[[int, int, str], None]  # (steps done, steps total, status text)
 # called after every periodic evaluation with its history record and the training wall
@@ -55,6 +56,8 @@ class TrainResult:
     resumed_from: Optional[int] = None
     init_from: Optional[str] = None
     clip: Optional[dict] = None  # the clip range's mode, target and history (seamgen.rl.aclip.clip_summary)
+    budget_s: Optional[float] = None  # the wall budget it ran under, if any
+    stopped_at_budget: bool = False
 
     def figures(self) -> dict:
         """The `train` block of metrics.json and meta.json."""
@@ -63,6 +66,8 @@ class TrainResult:
                 "eval_terms": [[h["step"], h.get("terms", {})] for h in self.history],
                 "resumed_from": self.resumed_from, "init_from": self.init_from,
                 **({"clip": self.clip} if self.clip is not None else {}),
+                **({"budget_s": self.budget_s, "stopped_at_budget": self.stopped_at_budget}
+                   if self.budget_s is not None else {}),
                 "curve": [[h["step"], round(h["return"], 3), round(h["tracking_mean_mm"], 5), round(h["min_clearance_mm"], 2)]
                           for h in self.history]}
 
@@ -193,6 +198,9 @@ def _callback(trainer: "_Trainer"):
                 trainer.checkpoint(self.model)
 
         def _on_step(self) -> bool:
+            if trainer.budget_s is not None and trainer.wall() >= trainer.budget_s:
+                trainer.stopped_at_budget = True
+                return False  # the wall budget (a fine-tune's): the training ends with an evaluation
             for info in self.locals.get("infos", ()):
                 trainer.dist.append(info["distance"])
                 for k, v in info["terms"].items():
@@ -219,9 +227,10 @@ def _callback(trainer: "_Trainer"):
 
 class _Trainer:
     def __init__(self, cfg: TrainConfig, ckpt_dir: Path, eval_env, vecnorm, progress: Progress | None,
-                 on_eval: EvalHook | None = None):
+                 on_eval: EvalHook | None = None, budget_s: float | None = None):
         self.cfg, self.ckpt_dir, self.eval_env, self.vecnorm = cfg, ckpt_dir, eval_env, vecnorm
         self.progress, self.on_eval = progress, on_eval
+        self.budget_s, self.stopped_at_budget = budget_s, False
         self.history: list[dict] = []
         self.best: dict = {}
         self.last_eval = self.last_ckpt = self.last_report = 0
@@ -276,10 +285,11 @@ class _Trainer:
 
 def train(wc, scene, starts, cfg: TrainConfig, ckpt_dir: Path, resume: bool = False, init_from=None,
           progress: Progress | None = None, tensorboard: str | Path | None = None,
-          on_eval: EvalHook | None = None) -> TrainResult:
+          on_eval: EvalHook | None = None, budget_s: float | None = None) -> TrainResult:
     """Train PPO on the workcell's legs. resume: continue from ckpt_dir's last checkpoint
     (its settings win); init_from: a Bundle whose weights and observation statistics
-    start this run (brown-field warm start); on_eval: see EvalHook."""
+    start this run (brown-field warm start); on_eval: see EvalHook; budget_s: stop once the
+    training wall (evaluations included, set-up not) reaches it, whatever the steps left."""
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecNormalize
@@ -337,7 +347,7 @@ def train(wc, scene, starts, cfg: TrainConfig, ckpt_dir: Path, resume: bool = Fa
             except Exception as e:
                 raise PolicyError(f"cannot warm-start from this policy: {type(e).__name__}: "
                                   f"{str(e).splitlines()[0] if str(e) else ''}", init_from.path) from None
-    trainer = _Trainer(cfg, ckpt_dir, eval_env, vecnorm, progress, on_eval)
+    trainer = _Trainer(cfg, ckpt_dir, eval_env, vecnorm, progress, on_eval, budget_s)
     resumed_from = None
     if state is not None:
         trainer.history, trainer.best = state["history"], state["best"]
@@ -355,7 +365,8 @@ def train(wc, scene, starts, cfg: TrainConfig, ckpt_dir: Path, resume: bool = Fa
     best_model, best_vecnorm = load_checkpoint_policy(ckpt_dir / BEST, model, cfg)
     return TrainResult(best_model, best_vecnorm, ckpt_dir / BEST, int(model.num_timesteps), trainer.wall(),
                        steps / session if session > 0 else 0.0, trainer.best, trainer.history, resumed_from,
-                       str(init_from.path) if init_from is not None else None, clip)
+                       str(init_from.path) if init_from is not None else None, clip, budget_s,
+                       trainer.stopped_at_budget)
 
 
 def load_checkpoint_policy(folder: Path, model, cfg: TrainConfig):
@@ -400,45 +411,103 @@ def checkpoint_dir(out: Path, explicit_out: bool, wc, cfg: TrainConfig) -> Path:
 
 
 def learn(wc, cfg: TrainConfig, ckpt_dir: Path, load=None, init_from=None, resume: bool = False,
-          force: bool = False, progress: Progress | None = None, tensorboard=None) -> LearnOutcome:
+          force: bool = False, progress: Progress | None = None, tensorboard=None, generalist: bool = False,
+          budget_s: float = FINE_TUNE_BUDGET_S, note: Callable[[str], None] = lambda s: None) -> LearnOutcome:
     """`seamgen learn` as a function. load / init_from: paths of policy bundles or run
-    folders. The caller writes the run folder (with bundle_dir as policy/) and may then
-    remove ckpt_dir."""
+    folders. generalist (the CLI's default, without load / init_from / resume): first a
+    zero-shot rollout of the generalist that fits the robot and tool, then, if a gate
+    fails, a fine-tune from it bounded by budget_s wall seconds; no generalist fits: from
+    scratch (`note` says why). The caller writes the run folder (with bundle_dir as
+    policy/) and may then remove ckpt_dir. metrics["train"]["source"] is zero-shot,
+    fine-tune, scratch or load."""
     from seamgen.plan.common import check_reachable
-    from seamgen.plan.stage import make_scene, trajectory_arrays
-    from seamgen.rl.bundle import check_inputs, check_spaces, load_bundle, load_policy, make_meta, save_bundle
-    from seamgen.rl.rollout import rollout
+    from seamgen.plan.stage import make_scene
+    from seamgen.rl.bundle import check_inputs, load_bundle
+    from seamgen.rl.generalist import check_generalist, find_generalist, is_generalist
 
+    bundle = load_bundle(load) if load is not None else None
+    if bundle is not None:  # a policy that does not fit is refused before anything is built
+        if is_generalist(bundle):
+            check_generalist(bundle, wc)
+        else:
+            check_inputs(bundle, wc, force)
     check_reachable(wc)
     scene = make_scene(wc)
-    if load is not None:
-        bundle = load_bundle(load)
-        check_inputs(bundle, wc, force)
-        cfg = TrainConfig.model_validate(bundle.meta["config"])
-        starts = start_configs(wc, scene, cfg.env)
-        env = SeamEnv(wc, starts, cfg.env, scene=scene)
-        check_spaces(bundle, env)
-        model, vecnorm = load_policy(bundle)
-        figures = {**bundle.meta.get("train", {}), "loaded": str(bundle.path)}
-        bundle_dir = bundle.path
-    else:
-        init = None
-        if init_from is not None:
-            init = load_bundle(init_from)
-            if init.meta["spec"]["action"] != cfg.env.action:
-                raise PolicyError(f"--init-from policy uses the {init.meta['spec']['action']!r} action, this run "
-                                  f"{cfg.env.action!r}", init.path)
-        starts = start_configs(wc, scene, cfg.env)
-        env = SeamEnv(wc, starts, cfg.env, scene=scene)
-        if init is not None:
-            check_spaces(init, env)
-        res = train(wc, scene, starts, cfg, ckpt_dir, resume=resume, init_from=init, progress=progress,
-                    tensorboard=tensorboard)
-        model, vecnorm = res.model, res.vecnorm
-        figures = res.figures()
-        meta = make_meta(wc, env, cfg, starts, cfg.seed, figures)
-        bundle_dir = save_bundle(Path(ckpt_dir) / "bundle", res.best_dir / MODEL, res.best_dir / VECNORM, meta)
+    if bundle is not None:
+        out, figures = _zero_shot(wc, scene, bundle)
+        figures.update(source="load", loaded=str(bundle.path), timesteps=0 if is_generalist(bundle)
+                       else figures.get("timesteps"))
+        return _outcome(out, figures, bundle.path)
+    if generalist and init_from is None and not resume:
+        g, why = find_generalist(wc)
+        if g is None:
+            note(f"{why}: training from scratch")
+        else:
+            out, figures = _zero_shot(wc, scene, g)
+            if out.ok:
+                note(f"zero-shot: generalist {g.path.name!r} passed every gate without training")
+                return _outcome(out, {**figures, "source": "zero-shot", "timesteps": 0}, g.path)
+            failed = [f"seam {s['id']}: {s['reason']}" for s in out.metrics["seams"] if not s["ok"]]
+            note(f"zero-shot: generalist {g.path.name!r} failed ({'; '.join(failed) or 'gates'}); fine-tuning it "
+                 f"for at most {budget_s:g} s")
+            ft = TrainConfig.model_validate({**g.meta["config"], "timesteps": cfg.timesteps, "seed": cfg.seed,
+                                             "eval_every": cfg.eval_every, "checkpoint_every": cfg.checkpoint_every})
+            out, figures, bundle_dir = _train_and_roll(wc, scene, ft, ckpt_dir, g, False, progress, tensorboard,
+                                                       budget_s)
+            figures.update(source="fine-tune", policy=_policy_ref(g), zero_shot_failed=failed)
+            return _outcome(out, figures, bundle_dir)
+    init = None
+    if init_from is not None:
+        init = load_bundle(init_from)
+        if init.meta["spec"]["action"] != cfg.env.action:
+            raise PolicyError(f"--init-from policy uses the {init.meta['spec']['action']!r} action, this run "
+                              f"{cfg.env.action!r}", init.path)
+    out, figures, bundle_dir = _train_and_roll(wc, scene, cfg, ckpt_dir, init, resume, progress, tensorboard, None)
+    figures["source"] = "fine-tune" if init is not None else "scratch"
+    return _outcome(out, figures, bundle_dir)
+
+
+def _policy_ref(bundle) -> dict:
+    from seamgen.rl.bundle import WEIGHTS
+
+    return {"name": bundle.path.name, "sha256": bundle.meta.get("files", {}).get(WEIGHTS)}
+
+
+def _zero_shot(wc, scene, bundle):
+    """Roll a finished policy out on the cell (no training): (RolloutOutcome, train figures)."""
+    from seamgen.rl.bundle import check_spaces, load_policy
+    from seamgen.rl.rollout import rollout
+
+    cfg = TrainConfig.model_validate(bundle.meta["config"])
+    starts = start_configs(wc, scene, cfg.env)
+    env = SeamEnv(wc, starts, cfg.env, scene=scene)
+    check_spaces(bundle, env)
+    model, vecnorm = load_policy(bundle)
     out = rollout(wc, env, scene, sb3_policy(model, vecnorm))
+    return out, {**bundle.meta.get("train", {}), "policy": _policy_ref(bundle)}
+
+
+def _train_and_roll(wc, scene, cfg: TrainConfig, ckpt_dir: Path, init, resume: bool, progress, tensorboard,
+                    budget_s: float | None):
+    from seamgen.rl.bundle import check_spaces, make_meta, save_bundle
+    from seamgen.rl.rollout import rollout
+
+    starts = start_configs(wc, scene, cfg.env)
+    env = SeamEnv(wc, starts, cfg.env, scene=scene)
+    if init is not None:
+        check_spaces(init, env)
+    res = train(wc, scene, starts, cfg, ckpt_dir, resume=resume, init_from=init, progress=progress,
+                tensorboard=tensorboard, budget_s=budget_s)
+    figures = res.figures()
+    meta = make_meta(wc, env, cfg, starts, cfg.seed, figures)
+    bundle_dir = save_bundle(Path(ckpt_dir) / "bundle", res.best_dir / MODEL, res.best_dir / VECNORM, meta)
+    out = rollout(wc, env, scene, sb3_policy(res.model, res.vecnorm))
+    return out, figures, bundle_dir
+
+
+def _outcome(out, figures: dict, bundle_dir: Path) -> LearnOutcome:
+    from seamgen.plan.stage import trajectory_arrays
+
     m = dict(out.metrics)
     m["train"] = figures
     return LearnOutcome(m, out.gates, trajectory_arrays(out.evals), bundle_dir, figures)
