@@ -140,6 +140,12 @@ def learn(
             bar.update(task, completed=done, total=total, status=status)
 
         generalist = not from_scratch and load is None and init_from is None and not resume
+        settings = [n for n, v in (("--config", config), ("--profile", profile), ("--clip", clip),
+                                   ("--action", action), ("--envs", envs)) if v is not None]
+        if generalist and settings:  # training settings ask for a per-cell training
+            generalist = False
+            bar.console.print(f"{', '.join(settings)} given: training this cell from scratch (a generalist keeps "
+                              "its own settings)", markup=False, highlight=False, soft_wrap=True)
         result = run_learn(wc, cfg, ckpt, load=load, init_from=init_from, resume=resume, force=force,
                            progress=progress, tensorboard=tensorboard, generalist=generalist, budget_s=float(budget_s),
                            note=lambda s: bar.console.print(s, markup=False, highlight=False, soft_wrap=True))
