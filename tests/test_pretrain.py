@@ -171,13 +171,25 @@ def test_no_fitting_generalist_trains_from_scratch_and_says_so(generalist, tmp_p
     root, *_ = generalist
     monkeypatch.setenv("SEAMGEN_POLICIES", str(root))
     cell = _plate(tmp_path / "c", tool="{tcp_mm: [0, 0, 200]}")
-    code, so, err = run_cli(["learn", "--cell", cell, "--timesteps", 256, "--config", tmp_path / "c" / "tiny.yaml",
-                             "--out", tmp_path / "run"])
+    code, so, err = run_cli(["learn", "--cell", cell, "--timesteps", 256, "--out", tmp_path / "run"])
     assert code == 0, err
     assert "no shipped generalist fits this robot and tool" in err and "tcp_mm" not in err
     assert "training from scratch" in err
     m = json.loads((tmp_path / "run" / "metrics.json").read_text())
     assert m["train"]["source"] == "scratch" and m["train"]["timesteps"] >= 256
+
+
+def test_training_settings_ask_for_a_per_cell_training(generalist, tmp_path, monkeypatch):
+    """--config (like --profile, --clip, --action, --envs) trains the cell from scratch even
+    where a generalist fits, and says so."""
+    root, *_ = generalist
+    monkeypatch.setenv("SEAMGEN_POLICIES", str(root))
+    cell = _plate(tmp_path / "c")
+    code, so, err = run_cli(["learn", "--cell", cell, "--timesteps", 256, "--config", tmp_path / "c" / "tiny.yaml",
+                             "--out", tmp_path / "run"])
+    assert code == 0, err
+    assert "--config given: training this cell from scratch" in err and "zero-shot" not in err
+    assert json.loads((tmp_path / "run" / "metrics.json").read_text())["train"]["source"] == "scratch"
 
 
 @pytest.mark.parametrize("tool, robot, words", [
