@@ -75,13 +75,14 @@ def batch_run(wc, scene, starts, cfg, seeds, actions):
     return np.array(O), np.array(R), np.array(D), T
 
 
-@pytest.mark.parametrize("action,backend", [("residual", "sdf"), ("cartesian", "sdf"), ("residual", "fcl")])
-def test_batched_env_matches_the_scalar_env_for_500_steps(wheel, action, backend):
+@pytest.mark.parametrize("action,backend,obs", [("residual", "sdf", "v1"), ("cartesian", "sdf", "v1"),
+                                                ("residual", "fcl", "v1"), ("residual", "sdf", "v2")])
+def test_batched_env_matches_the_scalar_env_for_500_steps(wheel, action, backend, obs):
     """Clearance included: both envs query the same back end (the batched one N
-    configurations at a time, the scalar one a single one)."""
+    configurations at a time, the scalar one a single one); v2: the long-seam blocks too."""
     wc, scene, starts = wheel
     assert len(wc.legs) > 1  # resets draw a leg: the per-env random streams are compared too
-    cfg = EnvConfig(action=action, start_noise_rad=2e-3, clearance_backend=backend)
+    cfg = EnvConfig(action=action, start_noise_rad=2e-3, clearance_backend=backend, observation=obs)
     n = 4
     rng = np.random.default_rng(7)
     # small actions keep most episodes alive for a while, with a few failing ones mixed in
@@ -220,3 +221,32 @@ def test_batch_eval_gives_the_scalar_evaluation(wheel):
         assert abs(got[k] - ref[k]) <= 1e-6 * max(1.0, abs(ref[k])), k
     for k, v in ref["terms"].items():
         assert abs(got["terms"][k] - v) <= 1e-6 * max(1.0, abs(v)), k
+
+
+def test_v2_observes_the_twist_left_and_the_joint_margins(wheel):
+    """The v2 blocks: the twist left equals the frames' own rotation about their axis from
+    here to the end (a half-turn frame sequence gives pi), zero at the end; the margins add
+    up to each joint's range; the v1 prefix is unchanged."""
+    from seamgen.rl.env import SeamEnv, frame_twist
+    from seamgen.geometry.rotations import axis_angle_matrix
+
+    R = np.stack([axis_angle_matrix(np.array([0.0, 0.0, 1.0]), a) for a in np.linspace(0, np.pi, 19)])
+    np.testing.assert_allclose(frame_twist(R)[-1], np.pi, atol=1e-12)
+    np.testing.assert_allclose(frame_twist(R[::-1])[-1], -np.pi, atol=1e-12)
+    wc, scene, starts = wheel
+    e1 = SeamEnv(wc, starts, EnvConfig(start_noise_rad=0.0), scene=scene)
+    e2 = SeamEnv(wc, starts, EnvConfig(start_noise_rad=0.0, observation="v2"), scene=scene)
+    o1, _ = e1.reset(seed=3)
+    o2, _ = e2.reset(seed=3)
+    n, L = wc.chain.n, len(e2.look)
+    assert o2.shape[0] == o1.shape[0] + 3 * L + 1 + 2 * n and e2.observation_space.shape == o2.shape
+    np.testing.assert_array_equal(o2[:o1.shape[0]], o1)
+    tail = o2[o1.shape[0]:]
+    axes, left, up, low = tail[:3 * L], tail[3 * L], tail[3 * L + 1:3 * L + 1 + n], tail[3 * L + 1 + n:]
+    np.testing.assert_allclose(np.linalg.norm(axes.reshape(L, 3), axis=1), 1.0, atol=1e-5)
+    tr = e2.track
+    assert left == pytest.approx(np.float32((tr.twist[-1] - tr.twist[0]) / np.pi), abs=1e-6)
+    np.testing.assert_allclose(up + low, (wc.chain.upper - wc.chain.lower) / np.pi, rtol=1e-5)
+    assert tr.twist_left(tr.length + 0.01) == 0.0
+    names = [b[0] for b in e2.observation_layout()]
+    assert names[-4:] == ["lookahead_axis_tcp", "twist_left_pi", "joint_margin_upper_pi", "joint_margin_lower_pi"]

@@ -25,7 +25,7 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 from seamgen.geometry.rotations import axis_angle_matrix, rotation_log
 from seamgen.rl.config import EnvConfig
 from seamgen.rl.env import GROUPS, OBS_CLIP, POS_OBS_SCALE, REST_LINKS, ROT_OBS_SCALE, arm_clearance, limit_spin, \
-    make_batch_clearance, spin_range, SeamEnv
+    SeamEnv, frame_twist, make_batch_clearance, obs_size, spin_range
 from seamgen.motion.timing import Limits
 from seamgen.rl.rewards import accel_use, clearance_penalty, joint_accel_term, saturating
 from seamgen.units import DEG, MM
@@ -89,11 +89,15 @@ class Tracks:
         self.R = np.tile(np.eye(3), (len(legs), K, 1, 1))
         self.V = np.zeros((len(legs), K))
         self.T = np.zeros((len(legs), K, 3))
+        self.W = np.zeros((len(legs), K))  # the frames' cumulative twist (env.frame_twist)
         for k, leg in enumerate(legs):
             n = len(leg.s)
             self.S[k, :n], self.P[k, :n], self.R[k, :n] = leg.s, leg.frames[:, :3, 3], leg.frames[:, :3, :3]
             self.V[k, :n], self.T[k, :n] = leg.speed, leg.tangent
             self.V[k, n:], self.T[k, n:] = leg.speed[-1], leg.tangent[-1]
+            self.W[k, :n] = frame_twist(leg.frames[:, :3, :3])
+            self.W[k, n:] = self.W[k, n - 1]
+        self.W_end = self.W[np.arange(len(legs)), self.K - 1]
         self.t_start = _unit(self.T[:, 0])
         self.t_end = _unit(np.array([leg.tangent[-1] for leg in legs]))
 
@@ -132,6 +136,13 @@ class Tracks:
             p[start] = self.P[ls, 0] + s[start, None] * self.t_start[ls]
             R[start] = self.R[ls, 0]
         return p, R
+
+    def twist_left(self, leg: np.ndarray, s: np.ndarray) -> np.ndarray:
+        """The frames' rotation about their z axis from s to each leg's end (N,), rad
+        (np.interp of the cumulative twist: clamped at the ends)."""
+        i, w = self._segment(leg, s)
+        w = np.clip(w, 0.0, 1.0)
+        return self.W_end[leg] - (self.W[leg, i] + w * (self.W[leg, i + 1] - self.W[leg, i]))
 
     def speed_tangent(self, leg: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Process speed (N,) and unit tangent (N, 3): np.interp of the samples (clamped at
@@ -174,7 +185,7 @@ class BatchSeamEnv(VecEnv):
         self.accel = Limits.from_cell(wc.robot, wc.cell.motion).acceleration
         self.start_q = np.array([st.q for st in starts])
         self.start_spin = np.array([st.spin for st in starts])
-        n_obs = 9 + 3 + 3 * len(self.look) + 4 + chain.n + 1 + 6 + 4 * self.n_groups
+        n_obs = obs_size(config, len(self.look), chain.n, self.n_groups)
         self.render_mode = None
         super().__init__(n_envs, gym.spaces.Box(-OBS_CLIP, OBS_CLIP, (n_obs,), np.float32),
                          gym.spaces.Box(-1.0, 1.0, (6,), np.float32))
@@ -218,11 +229,13 @@ class BatchSeamEnv(VecEnv):
         leg = self.leg[idx]
         p, R = tr.pose(np.tile(leg, 1 + L), np.concatenate([s] + [s + ds for ds in self.look]))
         look = p[n:].reshape(L, n, 3).swapaxes(0, 1)
+        look_z = R[n:, :, 2].reshape(L, n, 3).swapaxes(0, 1)
         v, t = tr.speed_tangent(leg, s)
         if n == self.num_envs:
-            self._p, self._R, self._look, self._v, self._t = p[:n], R[:n], look, v, t
+            self._p, self._R, self._look, self._look_z, self._v, self._t = p[:n], R[:n], look, look_z, v, t
         else:
             self._p[idx], self._R[idx], self._look[idx], self._v[idx], self._t[idx] = p[:n], R[:n], look, v, t
+            self._look_z[idx] = look_z
 
     def _reset_envs(self, idx: np.ndarray, options: list[dict] | None = None) -> None:
         """Start envs idx on a leg drawn from their own stream (or options' "leg"), with the
@@ -407,10 +420,14 @@ class BatchSeamEnv(VecEnv):
         direction = np.nan_to_num(self.bpt[I, :G] - self.rpt[I, :G])
         norm = _norm(direction)[..., None]
         direction = np.where(norm > 1e-12, direction / np.maximum(norm, 1e-12), 0.0) @ Rt
-        feats = np.concatenate([rel_p, np.swapaxes(rel_R, 1, 2).reshape(n, 6) / ROT_OBS_SCALE, vel,
-                                look.reshape(n, -1), offset, joints, progress, self.prev_action[I],
-                                self.dist[I, :G] / self.cap, direction.reshape(n, 3 * G)], axis=1)
-        return np.clip(feats, -OBS_CLIP, OBS_CLIP).astype(np.float32)
+        blocks = [rel_p, np.swapaxes(rel_R, 1, 2).reshape(n, 6) / ROT_OBS_SCALE, vel, look.reshape(n, -1), offset,
+                  joints, progress, self.prev_action[I], self.dist[I, :G] / self.cap, direction.reshape(n, 3 * G)]
+        if self.cfg.observation == "v2":
+            q = self.q[I]
+            blocks += [(self._look_z[I] @ Rt).reshape(n, -1),
+                       (self.tracks.twist_left(self.leg[I], self.s[I]) / np.pi)[:, None],
+                       (self.chain.upper - q) / np.pi, (q - self.chain.lower) / np.pi]
+        return np.clip(np.concatenate(blocks, axis=1), -OBS_CLIP, OBS_CLIP).astype(np.float32)
 
     observation_layout = SeamEnv.observation_layout  # the same blocks (self.look, chain, n_groups)
 

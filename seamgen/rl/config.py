@@ -63,6 +63,10 @@ class EnvConfig(_Frozen):
     start_noise_rad: float = 5e-4  # std of the joint noise at the episode start (training only)
     start_clearance_mm: float = 15.0  # start configuration: prefer candidates at least this clear
     start_spin_deg: Optional[float] = None  # force the start rotation about the nozzle axis (e.g. an existing program's)
+    # v1: the 54 floats of the per-cell policies; v2 adds what long seams need (docs/learn.md,
+    # "Observations"): the nozzle axis at the look-ahead points, the twist of the seam frame
+    # about the nozzle axis left until the leg's end, the margins to both joint limits
+    observation: Literal["v1", "v2"] = "v1"
     weights: RewardWeights = RewardWeights()
     scales: ActionScales = ActionScales()
 

@@ -90,6 +90,19 @@ def _angle(a, b) -> float:
     return float(np.arctan2(_norm(_cross(a, b)), float(np.dot(a, b))))
 
 
+def frame_twist(R: np.ndarray) -> np.ndarray:
+    """Cumulative signed rotation (rad, unwrapped) of frames R (K, 3, 3) about their z axis
+    from the first one: step i adds the angle from x_i to x_{i+1} about z_{i+1}."""
+    x0, x1, z1 = R[:-1, :, 0], R[1:, :, 0], R[1:, :, 2]
+    step = np.arctan2(np.einsum("ij,ij->i", np.cross(x0, x1), z1), np.einsum("ij,ij->i", x0, x1))
+    return np.concatenate([[0.0], np.cumsum(step)])
+
+
+def obs_size(cfg: EnvConfig, n_look: int, n_joints: int, n_groups: int) -> int:
+    n = 9 + 3 + 3 * n_look + 4 + n_joints + 1 + 6 + 4 * n_groups
+    return n + (3 * n_look + 1 + 2 * n_joints if cfg.observation == "v2" else 0)
+
+
 class SeamTrack:
     """The reference of one leg as a function of arc length: linear position interpolation
     between the samples, re-orthonormalised frame interpolation, extrapolation along the end
@@ -103,6 +116,11 @@ class SeamTrack:
         self.R = leg.frames[:, :3, :3]
         self.t_end = _unit(leg.tangent[-1])
         self.t_start = _unit(leg.tangent[0])
+        self.twist = frame_twist(self.R)
+
+    def twist_left(self, s: float) -> float:
+        """The frame's rotation about its z axis from arc length s to the leg's end (rad)."""
+        return float(self.twist[-1] - np.interp(s, self.s, self.twist))
 
     def pose(self, s: float) -> tuple[np.ndarray, np.ndarray]:
         """(position (3,), rotation (3, 3)) of the reference at arc length s."""
@@ -248,7 +266,7 @@ class SeamEnv(gym.Env):
         self.look = np.asarray(config.lookahead_mm, float) * MM
         self.look_scale = float(max(self.look.max(), 1e-3)) if len(self.look) else 1.0
         self.action_space = gym.spaces.Box(-1.0, 1.0, (6,), np.float32)
-        n_obs = 9 + 3 + 3 * len(self.look) + 4 + self.chain.n + 1 + 6 + 4 * self.n_groups
+        n_obs = obs_size(config, len(self.look), self.chain.n, self.n_groups)
         self.observation_space = gym.spaces.Box(-OBS_CLIP, OBS_CLIP, (n_obs,), np.float32)
         self.accel = Limits.from_cell(wc.robot, wc.cell.motion).acceleration  # the limits check times with
         self.leg_index = 0
@@ -413,9 +431,13 @@ class SeamEnv(gym.Env):
         direction = np.nan_to_num(c.body_point[:G] - c.robot_point[:G])
         norm = np.linalg.norm(direction, axis=1, keepdims=True)
         direction = np.where(norm > 1e-12, direction / np.maximum(norm, 1e-12), 0.0) @ Rt
-        feats = np.concatenate([rel_p, rel_R.T.ravel() / ROT_OBS_SCALE, vel, np.ravel(look), offset, joints,
-                                progress, self.prev_action, dist / self.cap, direction.ravel()])
-        return np.clip(feats, -OBS_CLIP, OBS_CLIP).astype(np.float32)
+        blocks = [rel_p, rel_R.T.ravel() / ROT_OBS_SCALE, vel, np.ravel(look), offset, joints, progress,
+                  self.prev_action, dist / self.cap, direction.ravel()]
+        if self.cfg.observation == "v2":
+            axes = [Rt.T @ tr.pose(self.s + ds)[1][:, 2] for ds in self.look]
+            blocks += [np.ravel(axes), [tr.twist_left(self.s) / np.pi], (self.chain.upper - self.q) / np.pi,
+                       (self.q - self.chain.lower) / np.pi]
+        return np.clip(np.concatenate(blocks), -OBS_CLIP, OBS_CLIP).astype(np.float32)
 
     def observation_layout(self) -> list[list]:
         """[name, size] of the observation blocks, in order (for the policy bundle)."""
@@ -423,7 +445,10 @@ class SeamEnv(gym.Env):
         return [["target_position_tcp_mm", 3], ["target_rotation_6d", 6], ["target_velocity_tcp", 3],
                 ["lookahead_tcp", 3 * len(self.look)], ["spin_sin_cos_tilt", 4], ["joints_normalised", self.chain.n],
                 ["progress", 1], ["previous_action", 6], ["clearance_distance_" + "_".join(GROUPS), G],
-                ["clearance_direction_tcp", 3 * G]]
+                ["clearance_direction_tcp", 3 * G]] + (
+            [["lookahead_axis_tcp", 3 * len(self.look)], ["twist_left_pi", 1],
+             ["joint_margin_upper_pi", self.chain.n], ["joint_margin_lower_pi", self.chain.n]]
+            if self.cfg.observation == "v2" else [])
 
     def close(self):
         close = getattr(self.sim, "close", None)
