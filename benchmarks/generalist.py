@@ -2,7 +2,7 @@
 10): held-out tasks of the test split (every family) and the example cells, each method side
 by side in one run. Writes benchmarks/results/generalist.json.
 
-    .venv/bin/python benchmarks/generalist.py [--per-family 10] [--cells door_inner wheel_arch roof_ditch]
+    .venv/bin/python benchmarks/generalist.py [--per-family 10] [--cells door_inner wheel_arch roof_ditch] [--families F ...]
         [--methods zero-shot fine-tune scratch search naive] [--policies DIR] [--budget-s 60]
         [--no-check] [--ray ADDRESS] [--out FILE]
     .venv/bin/python benchmarks/generalist.py --table   # markdown tables of the last results
@@ -41,11 +41,11 @@ CELLS = ("door_inner", "wheel_arch", "roof_ditch")
 METHODS = ("zero-shot", "fine-tune", "scratch", "search", "naive")
 
 
-def items(per_family: int, cells: list[str]) -> tuple[list[dict], list[str]]:
+def items(per_family: int, cells: list[str], families: list[str] | None = None) -> tuple[list[dict], list[str]]:
     from seamgen.tasks import FAMILIES
     from seamgen.tasks.pool import pool
 
-    tasks, skipped = pool(list(FAMILIES), "test", per_family)
+    tasks, skipped = pool(families or list(FAMILIES), "test", per_family)
     out = [{"name": t.name, "family": t.family, "cell": str(t.cell)} for t in tasks]
     out += [{"name": c, "family": "example cell", "cell": str(ROOT / "cells" / c / "cell.yaml")} for c in cells]
     return out, skipped
@@ -147,6 +147,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--per-family", type=int, default=10, help="test-split tasks per family")
     ap.add_argument("--cells", nargs="*", default=list(CELLS))
+    ap.add_argument("--families", nargs="*", default=None, help="task families (default: all)")
     ap.add_argument("--methods", nargs="*", default=list(METHODS), choices=METHODS)
     ap.add_argument("--policies", type=Path, default=None, help="folder of generalists (default: the shipped ones)")
     ap.add_argument("--budget-s", type=float, default=60.0, help="fine-tune wall budget")
@@ -162,7 +163,7 @@ def main() -> None:
     import torch  # noqa: F401
 
     t0 = time.perf_counter()
-    todo, skipped = items(args.per_family, args.cells)
+    todo, skipped = items(args.per_family, args.cells, args.families)
     jobs = [{**it, "methods": args.methods, "budget_s": args.budget_s, "check": not args.no_check,
              "policies": str(args.policies.resolve()) if args.policies else None} for it in todo]
     result = {"command": " ".join([".venv/bin/python", "benchmarks/generalist.py", *map(shlex.quote, sys.argv[1:])]),
