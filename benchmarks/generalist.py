@@ -19,7 +19,7 @@ Methods, each timed from the loaded workcell (scene, start configurations and, f
   naive      `plan(wc, "naive")`
 Per method: the path gates (`ok`), the timed program (`check_run`, unless --no-check), the
 wall seconds; per family and overall: pass rates and median wall. --ray fans the items out as
-Ray tasks (seamgen.regress.cluster.fan_out; `local` starts one on this machine): the rows are
+Ray tasks (seamgen.cluster.fan_out; `local` starts one on this machine): the rows are
 the serial run's, in the same order; wall times then come from the workers' shared cores."""
 
 from __future__ import annotations
@@ -58,7 +58,7 @@ def run_item(job: dict) -> dict:
     from seamgen.plan.stage import plan
     from seamgen.rl.config import TrainConfig
     from seamgen.rl.generalist import find_generalist
-    from seamgen.rl.train import learn
+    from seamgen.rl.learn import learn
     from seamgen.workcell import load_workcell
 
     if job.get("policies"):
@@ -180,7 +180,7 @@ def main() -> None:
         args.out.write_text(json.dumps(result, indent=2) + "\n")  # partial results survive an interruption
 
     if args.ray:
-        from seamgen.regress.cluster import fan_out
+        from seamgen.cluster import fan_out
 
         result["ray"] = args.ray
         result["rows"] = fan_out(run_item, jobs, args.ray)

@@ -163,11 +163,11 @@ def ppo_rate(cfg, venv, steps: int) -> dict:
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
-    from seamgen.rl.train import _ppo_kwargs
+    from seamgen.rl.train import ppo_kwargs
 
     torch.set_num_threads(cfg.torch_threads)
     venv = VecNormalize(VecMonitor(venv), gamma=cfg.ppo.gamma, clip_obs=10.0)
-    model = PPO("MlpPolicy", venv, **_ppo_kwargs(cfg))
+    model = PPO("MlpPolicy", venv, **ppo_kwargs(cfg))
     t = time.perf_counter()
     model.learn(steps)
     wall = time.perf_counter() - t

@@ -141,7 +141,7 @@ def pipeline(wc, folder: Path, do_learn: bool, timesteps: int) -> dict:
 
 def run_learn(wc, folder: Path, timesteps: int) -> tuple[dict, dict]:
     from seamgen.rl.config import TrainConfig
-    from seamgen.rl.train import learn
+    from seamgen.rl.learn import learn
 
     cfg = TrainConfig(timesteps=timesteps, seed=0, eval_every=max(1, timesteps // 2), checkpoint_every=timesteps)
     ckpt = folder / "ckpt"

@@ -144,7 +144,7 @@ def run_variant(cell: str, cell_yaml: Path, folder: Path, nominal, do_check: boo
     from seamgen.plan.stage import plan
     from seamgen.rl.bundle import check_inputs, load_bundle
     from seamgen.rl.config import TrainConfig
-    from seamgen.rl.train import learn
+    from seamgen.rl.learn import learn
     from seamgen.workcell import load_workcell
 
     wc = load_workcell(None, None, cell_yaml)

@@ -5,7 +5,7 @@ What it shows:
 * building a cell from scratch in a folder: a flat plate STL written with trimesh, a
   200 mm straight seam CSV (x,y,z in mm, body frame) and a cell.yaml placing the plate
   1 m in front of a KUKA KR 16, 0.5 m up;
-* `seamgen.rl.train.learn(wc, TrainConfig(...), ckpt_dir)`: the function behind
+* `seamgen.rl.learn.learn(wc, TrainConfig(...), ckpt_dir)`: the function behind
   `seamgen learn`, here with a tiny budget (2,048 steps, 2 environments), so the numbers
   show the mechanics, not a trained agent (the residual action starts from an accurate
   tracker, so even an untrained policy tracks well on a free plate);
@@ -32,7 +32,7 @@ import trimesh
 
 from seamgen.plan.stage import plan
 from seamgen.rl.config import PPOConfig, TrainConfig
-from seamgen.rl.train import checkpoint_dir, learn
+from seamgen.rl.learn import checkpoint_dir, learn
 from seamgen.runfolder import write_run
 from seamgen.workcell import cell_to_yaml_dict, load_workcell
 

@@ -66,7 +66,7 @@ def made(tmp_path_factory):
     from seamgen.rl.bundle import OBSNORM, WEIGHTS, make_meta, save_bundle, save_obs_stats, save_weights
     from seamgen.rl.config import TrainConfig
     from seamgen.rl.env import SeamEnv, start_configs
-    from seamgen.rl.train import _ppo_kwargs, make_venv
+    from seamgen.rl.train import ppo_kwargs, make_venv
     from seamgen.workcell import load_workcell
 
     root = tmp_path_factory.mktemp("bundle")
@@ -77,7 +77,7 @@ def made(tmp_path_factory):
     starts = start_configs(wc, scene, cfg.env)
     env = SeamEnv(wc, starts, cfg.env, scene=scene)
     venv = VecNormalize(make_venv(wc, scene, starts, cfg, cfg.ppo.n_envs), gamma=cfg.ppo.gamma, clip_obs=10.0)
-    model = PPO("MlpPolicy", venv, **_ppo_kwargs(cfg))
+    model = PPO("MlpPolicy", venv, **ppo_kwargs(cfg))
     model.learn(256)  # Adam state and running statistics that are not the initial ones
     meta = make_meta(wc, env, cfg, starts, cfg.seed, {"timesteps": 256})
     legacy = root / "legacy"

@@ -17,7 +17,7 @@ from conftest import ROOT, run_cli
 
 import seamgen.regress
 from seamgen.regress import regress, regress_cell
-from seamgen.regress.cluster import ClusterError, connect, fan_out
+from seamgen.cluster import ClusterError, connect, fan_out
 
 CELLS = ["door_inner", "hem_corner"]  # the two quickest of the example cells
 SEAMGEN = Path(sys.executable).with_name("seamgen")

@@ -31,11 +31,13 @@ ROOMS = {
     "program": {"bead", "geometry", "motion"},
     "verify": {"bead", "check", "collision", "gates", "geometry", "motion", "program", "robots"},
     "report": {"bead", "check", "collision", "motion", "runfolder"},
-    "regress": {"check", "program", "rl", "runfolder", "verify", "workcell"},
-    "tune": {"cell", "plan", "rl"},
+    "cluster": set(),
+    "regress": {"check", "cluster", "program", "rl", "runfolder", "verify", "workcell"},
+    "tune": {"cell", "cluster", "plan", "rl"},
     "tasks": {"cell", "collision", "geometry", "place", "plan", "runfolder", "workcell"},
-    "cli": {"cell", "check", "place", "plan", "program", "regress", "report", "rl", "robots", "runfolder", "tasks",
-            "tune", "verify", "workcell"},
+    "pretrain": {"plan", "rl", "tasks", "workcell"},
+    "cli": {"cell", "check", "place", "plan", "pretrain", "program", "regress", "report", "rl", "robots", "runfolder",
+            "tasks", "tune", "verify", "workcell"},
 }
 
 

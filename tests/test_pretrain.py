@@ -20,7 +20,7 @@ TINY = {"families": ("panel", "ditch"), "train_per_family": 1, "val_per_family":
 def built():
     """The tiny pool's train tasks, built with 4 envs each."""
     from seamgen.rl.config import PretrainConfig
-    from seamgen.rl.pretrain import build_task
+    from seamgen.pretrain import build_task
     from seamgen.tasks.pool import pool
 
     cfg = PretrainConfig.model_validate({**TINY, "timesteps": 512})
@@ -73,7 +73,7 @@ def test_the_curriculum_starts_from_the_shortest_seams_and_is_seeded():
     from types import SimpleNamespace
 
     from seamgen.rl.config import PretrainConfig
-    from seamgen.rl.pretrain import draw
+    from seamgen.pretrain import draw
 
     pool = [SimpleNamespace(name=f"t{k}", length_m=float(k + 1)) for k in range(10)]
     cfg = PretrainConfig(tasks_per_round=2, round_steps=1000, timesteps=10_000, curriculum_start=0.3,
@@ -92,7 +92,7 @@ def generalist(tmp_path_factory):
     """A tiny generalist: 512 steps, then resumed to 768 (both results), in a folder that
     $SEAMGEN_POLICIES can name."""
     from seamgen.rl.config import PretrainConfig
-    from seamgen.rl.pretrain import pretrain
+    from seamgen.pretrain import pretrain
 
     root = tmp_path_factory.mktemp("policies")
     out, ckpt = root / "tiny-gun", root.parent / ".tiny-gun.ckpt"

@@ -22,7 +22,7 @@ def v3(tmp_path_factory):
     from seamgen.collision.freespace import FreeSpace
     from seamgen.collision.scene import CUTOFF_M, CollisionScene
     from seamgen.rl.config import TrainConfig
-    from seamgen.rl.train import learn
+    from seamgen.rl.learn import learn
     from seamgen.workcell import load_workcell
 
     d = tmp_path_factory.mktemp("wheel_arch_v3")

@@ -95,7 +95,7 @@ def learn(
                                        "(steered by the KL of each update) or a fixed value, e.g. 0.15"),
     from_scratch: bool = typer.Option(False, "--from-scratch", help="Train a new policy for this cell instead of "
                                       "starting from the generalist that fits the robot and tool"),
-    budget_s: float = typer.Option(LibraryDefault("seamgen.rl.train", "FINE_TUNE_BUDGET_S"), "--budget-s", min=1,
+    budget_s: float = typer.Option(LibraryDefault("seamgen.rl.learn", "FINE_TUNE_BUDGET_S"), "--budget-s", min=1,
                                    help="Wall seconds of the fine-tune when the generalist's zero-shot run fails a gate"),
 ):
     """Roll out the generalist policy that fits the robot and tool (zero-shot), fine-tune it
@@ -105,8 +105,8 @@ def learn(
 
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
-    from seamgen.rl.train import checkpoint_dir
-    from seamgen.rl.train import learn as run_learn
+    from seamgen.rl.learn import checkpoint_dir
+    from seamgen.rl.learn import learn as run_learn
     from seamgen.runfolder import new_run_path, write_run
     from seamgen.workcell import cell_to_yaml_dict, load_workcell
 

@@ -1,4 +1,4 @@
-"""`seamgen pretrain`: train one policy on many generated tasks (seamgen.rl.pretrain, docs/learn.md)."""
+"""`seamgen pretrain`: train one policy on many generated tasks (seamgen.pretrain, docs/learn.md)."""
 
 from __future__ import annotations
 
@@ -37,8 +37,8 @@ def pretrain(
     from seamgen.cli.learn import learn_config
     from seamgen.errors import CellError
     from seamgen.rl.config import PretrainConfig
-    from seamgen.rl.pretrain import TOOLS, check_config
-    from seamgen.rl.pretrain import pretrain as run_pretrain
+    from seamgen.pretrain import TOOLS, check_config
+    from seamgen.pretrain import pretrain as run_pretrain
 
     if robot != "kr16":
         raise CellError(f"the task generator places a KR 16 only, not {robot!r}", "--robot")

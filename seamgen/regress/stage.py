@@ -183,7 +183,7 @@ def regress_cell(cell_dir: Path, out: Path) -> CellResult:
     from seamgen.program import FORMATS, export_program
     from seamgen.verify import verify_program
     from seamgen.rl.config import TrainConfig
-    from seamgen.rl.train import learn
+    from seamgen.rl.learn import learn
     from seamgen import runfolder
     from seamgen.workcell import cell_to_yaml_dict, load_workcell
 
@@ -215,7 +215,7 @@ def regress(cells_dir: str | Path, out: str | Path, update: bool = False, only: 
             ray: str | None = None) -> list[CellResult]:
     """Every example cell under cells_dir: figures compared with its expected.json (or,
     with update, written into it). ray: a Ray address ("local", "auto", "HOST:PORT"):
-    every cell is one Ray task (seamgen.regress.cluster.fan_out); the figures are the
+    every cell is one Ray task (seamgen.cluster.fan_out); the figures are the
     same as those of the serial run."""
     from seamgen.files import atomic_write_json
 
@@ -234,7 +234,7 @@ def regress(cells_dir: str | Path, out: str | Path, update: bool = False, only: 
         out.mkdir(parents=True, exist_ok=True)
         runs = (regress_cell(c, out) for c in cells)
     else:
-        from seamgen.regress.cluster import fan_out, session
+        from seamgen.cluster import fan_out, session
 
         with session(ray):  # a bad address or a missing Ray fails before the run folder is made
             out.mkdir(parents=True, exist_ok=True)

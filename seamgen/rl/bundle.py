@@ -406,7 +406,7 @@ def vecnormalize_from_stats(stats: dict, venv, where: Path | str | None = None):
 
 # -- the policy network, rebuilt ---------------------------------------------------------------
 def build_policy(obs_shape, action_shape, action_low, action_high, ppo: dict):
-    """SB3's ActorCriticPolicy ("MlpPolicy") as `train._ppo_kwargs` makes it, from the shapes
+    """SB3's ActorCriticPolicy ("MlpPolicy") as `train.ppo_kwargs` makes it, from the shapes
     and bounds of the spaces and the PPO settings (net_arch, log_std_init); on the CPU."""
     from gymnasium import spaces
     from stable_baselines3.common.policies import ActorCriticPolicy

@@ -106,7 +106,7 @@ class TrainConfig(_Frozen):
 
 
 class PretrainConfig(_Frozen):
-    """`seamgen pretrain`: one policy trained on many generated tasks (seamgen.rl.pretrain,
+    """`seamgen pretrain`: one policy trained on many generated tasks (seamgen.pretrain,
     docs/learn.md "Generalists"). `train` holds the PPO and env settings; its `timesteps`,
     `eval_every` and `checkpoint_every` are not used (the budget is counted here)."""
 

@@ -24,6 +24,9 @@ Actions (Box [-1, 1]^k, scaled by `ActionScales`):
   cartesian (6): a TCP twist in the TCP frame, mapped to joint velocities by damped least
       squares. Action 0 stands still.
   joint (6): joint velocities. Action 0 stands still.
+
+Size: the scalar reference MDP in one module (the batched twin, seamgen.rl.batch, mirrors it
+block by block and is tested against it), with what both share: tracks, starts, clearance groups.
 """
 
 from __future__ import annotations

@@ -135,6 +135,14 @@ def batch_eval(venv, policy) -> dict:
     return eval_figures(ret, terms, D, A, C, fail)
 
 
+def passes(rec: dict, process) -> bool:
+    """The env-side gate of one evaluation record (`quick_eval` / `batch_eval` figures):
+    every leg complete, tracking max, axis max and min clearance within the cell's process
+    tolerances (seamgen tune's gate, seamgen pretrain's validation)."""
+    return (not rec["failures"] and rec["tracking_max_mm"] <= process.position_tolerance_mm
+            and rec["axis_max_deg"] <= process.axis_tolerance_deg and rec["min_clearance_mm"] >= process.clearance_mm)
+
+
 def info_reward(info: dict) -> float:
     """The step reward as the sum of its terms, in float64 (the VecEnv's reward is float32)."""
     return float(sum(info["terms"].values()))

@@ -1,4 +1,5 @@
-"""PPO training of the moving-target agent, and `learn`: train (or load) then roll out.
+"""PPO training of the moving-target agent (`train`); `seamgen learn`'s flow around it is
+seamgen.rl.learn.
 
 Set-up (docs/learn.md): SB3 PPO on `DummyVecEnv` (several envs in one process, one
 torch thread) wrapped in `VecNormalize`. A callback evaluates the deterministic policy
@@ -29,13 +30,12 @@ from seamgen.errors import PolicyError
 from seamgen.files import atomic_write_json, staged_dir
 from seamgen.rl.bundle import LEGACY_MODEL, LEGACY_VECNORM, OBSNORM, WEIGHTS
 from seamgen.rl.config import TrainConfig
-from seamgen.rl.env import SeamEnv, start_configs
+from seamgen.rl.env import SeamEnv
 from seamgen.rl.rollout import batch_eval, quick_eval, sb3_batch_policy, sb3_policy
 
 LAST, BEST, STATE = "last", "best", "state.json"
 MODEL, VECNORM = WEIGHTS, OBSNORM  # the file names of a checkpoint (those of a bundle)
 PROGRESS_EVERY = 512  # steps between progress reports
-FINE_TUNE_BUDGET_S = 60.0  # wall seconds of a fine-tune from a generalist (seamgen learn --budget-s)
 
 Progress = Callable[[int, int, str], None]  # (steps done, steps total, status text)
 # called after every periodic evaluation with its history record and the training wall
@@ -102,7 +102,7 @@ def make_eval_env(wc, scene, starts, cfg: TrainConfig):
     return BatchSeamEnv(wc, starts, len(wc.legs), cfg.env, scene=scene)
 
 
-def _ppo_kwargs(cfg: TrainConfig) -> dict:
+def ppo_kwargs(cfg: TrainConfig) -> dict:
     from stable_baselines3.common.utils import LinearSchedule
 
     from seamgen.rl.aclip import AdaptiveClip
@@ -118,7 +118,7 @@ def _ppo_kwargs(cfg: TrainConfig) -> dict:
     )
 
 
-def _save(dest: Path, model, vecnorm, state: dict | None = None) -> None:
+def save_checkpoint(dest: Path, model, vecnorm, state: dict | None = None) -> None:
     from seamgen.rl.bundle import save_obs_stats, save_weights
 
     with staged_dir(dest) as tmp:
@@ -257,7 +257,7 @@ class _Trainer:
         self.history.append(rec)
         self.last_eval = n
         if not self.best or rec["return"] > self.best["return"] + 1e-9:
-            _save(self.ckpt_dir / BEST, model, self.vecnorm)
+            save_checkpoint(self.ckpt_dir / BEST, model, self.vecnorm)
             self.best = rec
         self.status = (f"eval: track {rec['tracking_mean_mm']:.3f}/{rec['tracking_max_mm']:.3f} mm, "
                        f"axis {rec['axis_max_deg']:.2f}°, clear {rec['min_clearance_mm']:.1f} mm"
@@ -271,7 +271,7 @@ class _Trainer:
         state = {"num_timesteps": n, "total": self.cfg.timesteps, "wall_s": self.wall(), "history": self.history,
                  "best": self.best, "last_eval": self.last_eval, "config": self.cfg.model_dump(mode="json"),
                  "model": model_state(model)}
-        _save(self.ckpt_dir / LAST, model, self.vecnorm, state)
+        save_checkpoint(self.ckpt_dir / LAST, model, self.vecnorm, state)
         self.last_ckpt = n
 
     def report(self, n: int) -> None:
@@ -327,7 +327,7 @@ def train(wc, scene, starts, cfg: TrainConfig, ckpt_dir: Path, resume: bool = Fa
         tb = str(tensorboard)
     if state is not None:  # PPO rebuilt from the settings, then the checkpoint's weights and counters
         vecnorm = vecnormalize_from_stats(read_obs_stats(last / VECNORM), venv, last / VECNORM)
-        model = algo("MlpPolicy", vecnorm, tensorboard_log=tb, **_ppo_kwargs(cfg))
+        model = algo("MlpPolicy", vecnorm, tensorboard_log=tb, **ppo_kwargs(cfg))
         load_weights_into(model.policy, read_weights(last / MODEL), last / MODEL)
         model.policy.set_training_mode(True)
         restore_model_state(model, state["model"])
@@ -338,7 +338,7 @@ def train(wc, scene, starts, cfg: TrainConfig, ckpt_dir: Path, resume: bool = Fa
             vecnorm.training, vecnorm.norm_reward = True, True
         else:
             vecnorm = VecNormalize(venv, gamma=cfg.ppo.gamma, clip_obs=10.0)
-        model = algo("MlpPolicy", vecnorm, tensorboard_log=tb, **_ppo_kwargs(cfg))
+        model = algo("MlpPolicy", vecnorm, tensorboard_log=tb, **ppo_kwargs(cfg))
         if init_from is not None:
             sd, opt = init_from.weights()
             params = {"policy": sd, **({"policy.optimizer": opt} if opt is not None else {})}
@@ -379,135 +379,3 @@ def load_checkpoint_policy(folder: Path, model, cfg: TrainConfig):
                           cfg.ppo.model_dump(mode="json"))
     load_weights_into(policy, read_weights(folder / MODEL), folder / MODEL)
     return policy, ObsNormalizer(read_obs_stats(folder / VECNORM))
-
-
-# -- learn: train or load, then roll out ---------------------------------------------------
-@dataclass
-class LearnOutcome:
-    metrics: dict
-    gates: dict[str, bool]
-    trajectory: dict
-    bundle_dir: Path  # the policy bundle to copy into RUN/policy
-    train: dict
-
-    @property
-    def ok(self) -> bool:
-        return all(self.gates.values())
-
-
-def checkpoint_dir(out: Path, explicit_out: bool, wc, cfg: TrainConfig) -> Path:
-    """Where a run keeps its checkpoints: next to an explicit --out folder (.NAME.ckpt), or
-    for the default timestamped run folder under seamgen-runs/ keyed by the cell inputs and
-    the settings, so that `--resume` finds it without knowing the run's name."""
-    import hashlib
-
-    from seamgen.rl.bundle import input_hashes
-
-    if explicit_out:
-        return out.parent / f".{out.name}.ckpt"
-    key = hashlib.sha256(json.dumps([input_hashes(wc), cfg.model_dump(mode="json", exclude={"timesteps"})],
-                                    sort_keys=True).encode()).hexdigest()[:16]
-    return out.parent / f".learn-{key}.ckpt"
-
-
-def learn(wc, cfg: TrainConfig, ckpt_dir: Path, load=None, init_from=None, resume: bool = False,
-          force: bool = False, progress: Progress | None = None, tensorboard=None, generalist: bool = False,
-          budget_s: float = FINE_TUNE_BUDGET_S, note: Callable[[str], None] = lambda s: None) -> LearnOutcome:
-    """`seamgen learn` as a function. load / init_from: paths of policy bundles or run
-    folders. generalist (the CLI's default, without load / init_from / resume): first a
-    zero-shot rollout of the generalist that fits the robot and tool, then, if a gate
-    fails, a fine-tune from it bounded by budget_s wall seconds; no generalist fits: from
-    scratch (`note` says why). The caller writes the run folder (with bundle_dir as
-    policy/) and may then remove ckpt_dir. metrics["train"]["source"] is zero-shot,
-    fine-tune, scratch or load."""
-    from seamgen.plan.common import check_reachable
-    from seamgen.plan.stage import make_scene
-    from seamgen.rl.bundle import check_inputs, load_bundle
-    from seamgen.rl.generalist import check_generalist, find_generalist, is_generalist
-
-    bundle = load_bundle(load) if load is not None else None
-    if bundle is not None:  # a policy that does not fit is refused before anything is built
-        if is_generalist(bundle):
-            check_generalist(bundle, wc)
-        else:
-            check_inputs(bundle, wc, force)
-    check_reachable(wc)
-    scene = make_scene(wc)
-    if bundle is not None:
-        out, figures = _zero_shot(wc, scene, bundle)
-        figures.update(source="load", loaded=str(bundle.path), timesteps=0 if is_generalist(bundle)
-                       else figures.get("timesteps"))
-        return _outcome(out, figures, bundle.path)
-    if generalist and init_from is None and not resume:
-        g, why = find_generalist(wc)
-        if g is None:
-            note(f"{why}: training from scratch")
-        else:
-            out, figures = _zero_shot(wc, scene, g)
-            if out.ok:
-                note(f"zero-shot: generalist {g.path.name!r} passed every gate without training")
-                return _outcome(out, {**figures, "source": "zero-shot", "timesteps": 0}, g.path)
-            failed = [f"seam {s['id']}: {s['reason']}" for s in out.metrics["seams"] if not s["ok"]]
-            note(f"zero-shot: generalist {g.path.name!r} failed ({'; '.join(failed) or 'gates'}); fine-tuning it "
-                 f"for at most {budget_s:g} s")
-            ft = TrainConfig.model_validate({**g.meta["config"], "timesteps": cfg.timesteps, "seed": cfg.seed,
-                                             "eval_every": cfg.eval_every, "checkpoint_every": cfg.checkpoint_every})
-            out, figures, bundle_dir = _train_and_roll(wc, scene, ft, ckpt_dir, g, False, progress, tensorboard,
-                                                       budget_s)
-            figures.update(source="fine-tune", policy=_policy_ref(g), zero_shot_failed=failed)
-            return _outcome(out, figures, bundle_dir)
-    init = None
-    if init_from is not None:
-        init = load_bundle(init_from)
-        if init.meta["spec"]["action"] != cfg.env.action:
-            raise PolicyError(f"--init-from policy uses the {init.meta['spec']['action']!r} action, this run "
-                              f"{cfg.env.action!r}", init.path)
-    out, figures, bundle_dir = _train_and_roll(wc, scene, cfg, ckpt_dir, init, resume, progress, tensorboard, None)
-    figures["source"] = "fine-tune" if init is not None else "scratch"
-    return _outcome(out, figures, bundle_dir)
-
-
-def _policy_ref(bundle) -> dict:
-    from seamgen.rl.bundle import WEIGHTS
-
-    return {"name": bundle.path.name, "sha256": bundle.meta.get("files", {}).get(WEIGHTS)}
-
-
-def _zero_shot(wc, scene, bundle):
-    """Roll a finished policy out on the cell (no training): (RolloutOutcome, train figures)."""
-    from seamgen.rl.bundle import check_spaces, load_policy
-    from seamgen.rl.rollout import rollout
-
-    cfg = TrainConfig.model_validate(bundle.meta["config"])
-    starts = start_configs(wc, scene, cfg.env)
-    env = SeamEnv(wc, starts, cfg.env, scene=scene)
-    check_spaces(bundle, env)
-    model, vecnorm = load_policy(bundle)
-    out = rollout(wc, env, scene, sb3_policy(model, vecnorm))
-    return out, {**bundle.meta.get("train", {}), "policy": _policy_ref(bundle)}
-
-
-def _train_and_roll(wc, scene, cfg: TrainConfig, ckpt_dir: Path, init, resume: bool, progress, tensorboard,
-                    budget_s: float | None):
-    from seamgen.rl.bundle import check_spaces, make_meta, save_bundle
-    from seamgen.rl.rollout import rollout
-
-    starts = start_configs(wc, scene, cfg.env)
-    env = SeamEnv(wc, starts, cfg.env, scene=scene)
-    if init is not None:
-        check_spaces(init, env)
-    res = train(wc, scene, starts, cfg, ckpt_dir, resume=resume, init_from=init, progress=progress,
-                tensorboard=tensorboard, budget_s=budget_s)
-    figures = res.figures()
-    meta = make_meta(wc, env, cfg, starts, cfg.seed, figures)
-    bundle_dir = save_bundle(Path(ckpt_dir) / "bundle", res.best_dir / MODEL, res.best_dir / VECNORM, meta)
-    out = rollout(wc, env, scene, sb3_policy(res.model, res.vecnorm))
-    return out, figures, bundle_dir
-
-
-def _outcome(out, figures: dict, bundle_dir: Path) -> LearnOutcome:
-    from seamgen.plan.stage import trajectory_arrays
-
-    m = dict(out.metrics)
-    m["train"] = figures
-    return LearnOutcome(m, out.gates, trajectory_arrays(out.evals), bundle_dir, figures)

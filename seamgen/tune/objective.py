@@ -49,6 +49,7 @@ from pathlib import Path
 from typing import Callable
 
 from seamgen.rl.config import PPOConfig, TrainConfig
+from seamgen.rl.rollout import passes  # the gate of an evaluation record (re-exported: tune.objective.passes)
 from seamgen.tune.profile import merge
 
 BATCH_SIZES = (64, 128, 256, 512, 1024)
@@ -81,10 +82,6 @@ def settings_of(params: dict, depth: int = len(_D.net_arch)) -> dict:
                     "n_epochs": int(params["n_epochs"]), "clip_range": float(params["clip_range"])}}
 
 
-def passes(rec: dict, process) -> bool:
-    """The gate of one periodic evaluation record (module docstring); process: the cell's."""
-    return (not rec["failures"] and rec["tracking_max_mm"] <= process.position_tolerance_mm
-            and rec["axis_max_deg"] <= process.axis_tolerance_deg and rec["min_clearance_mm"] >= process.clearance_mm)
 
 
 def quality(rec: dict, process) -> float:

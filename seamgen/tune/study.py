@@ -283,7 +283,7 @@ def fan_out_study(wc, out: Path, trials: int, ray: str, workers: int | None = No
     starts, so that the tasks only join it. SQLite storage only with ray="local" (one machine)."""
     from functools import partial
 
-    from seamgen.regress.cluster import LOCAL, ClusterError, fan_out, session
+    from seamgen.cluster import LOCAL, ClusterError, fan_out, session
 
     out = Path(out).resolve()  # absolute: a Ray worker's working directory is not ours
     url = storage_url(storage, out)

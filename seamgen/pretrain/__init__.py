@@ -80,22 +80,16 @@ def build_task(task, cfg: PretrainConfig, n_envs: int | None = None) -> TaskEnv:
     return TaskEnv(task.name, task.family, wc, env, float(sum(leg.length for leg in wc.legs)))
 
 
-def gate(rec: dict, process) -> bool:
-    from seamgen.tune.objective import passes
-
-    return passes(rec, process)
-
-
 def validate(model, vecnorm, tasks: list[TaskEnv]) -> dict:
     """Every validation task once, deterministically: per task the env-side figures and the
     gate; the pass rate overall and per family, the mean return."""
-    from seamgen.rl.rollout import batch_eval, sb3_batch_policy
+    from seamgen.rl.rollout import batch_eval, passes, sb3_batch_policy
 
     policy = sb3_batch_policy(model, vecnorm)
     per = {}
     for t in tasks:
         rec = batch_eval(t.env, policy)
-        per[t.name] = {"family": t.family, "pass": bool(gate(rec, t.wc.cell.process)),
+        per[t.name] = {"family": t.family, "pass": bool(passes(rec, t.wc.cell.process)),
                        "return": round(float(rec["return"]), 3),
                        "tracking_max_mm": round(float(rec["tracking_max_mm"]), 4),
                        "axis_max_deg": round(float(rec["axis_max_deg"]), 3),
@@ -163,7 +157,7 @@ def pretrain(cfg: PretrainConfig, out: Path, ckpt_dir: Path, resume: bool = Fals
     from seamgen.rl.bundle import load_weights_into, make_meta, read_obs_stats, read_weights, robot_hash, save_bundle
     from seamgen.rl.bundle import vecnormalize_from_stats
     from seamgen.rl.taskmix import TaskMixEnv
-    from seamgen.rl.train import BEST, LAST, MODEL, STATE, VECNORM, _ppo_kwargs, _save, last_checkpoint
+    from seamgen.rl.train import BEST, LAST, MODEL, STATE, VECNORM, last_checkpoint, ppo_kwargs, save_checkpoint
     from seamgen.rl.train import model_state, restore_model_state
     from seamgen.tasks.pool import pool as task_pool
 
@@ -201,13 +195,13 @@ def pretrain(cfg: PretrainConfig, out: Path, ckpt_dir: Path, resume: bool = Fals
     algo = AdaptiveClipPPO if tc.ppo.clip_mode == "adaptive" else PPO
     if state is not None:
         vecnorm = vecnormalize_from_stats(read_obs_stats(last / VECNORM), venv, last / VECNORM)
-        model = algo("MlpPolicy", vecnorm, **_ppo_kwargs(tc))
+        model = algo("MlpPolicy", vecnorm, **ppo_kwargs(tc))
         load_weights_into(model.policy, read_weights(last / MODEL), last / MODEL)
         model.policy.set_training_mode(True)
         restore_model_state(model, state["model"])
     else:
         vecnorm = VecNormalize(venv, gamma=tc.ppo.gamma, clip_obs=10.0)
-        model = algo("MlpPolicy", vecnorm, **_ppo_kwargs(tc))
+        model = algo("MlpPolicy", vecnorm, **ppo_kwargs(tc))
     history: list[dict] = state["history"] if state else []
     best: dict = state["best"] if state else {}
     wall_before = float(state["wall_s"]) if state else 0.0
@@ -223,7 +217,7 @@ def pretrain(cfg: PretrainConfig, out: Path, ckpt_dir: Path, resume: bool = Fals
         rec = {"step": n, "wall_s": round(wall(), 2), **validate(model, vecnorm, val)}
         history.append(rec)
         if not best or (rec["pass_rate"], rec["mean_return"]) > (best["pass_rate"], best["mean_return"]):
-            _save(ckpt_dir / BEST, model, vecnorm)
+            save_checkpoint(ckpt_dir / BEST, model, vecnorm)
             best = rec
         log(f"step {n}: validation pass rate {rec['pass_rate']:.2f} "
             f"({', '.join(f'{f} {v:.2f}' for f, v in rec['families'].items())}), mean return {rec['mean_return']:.1f}")
@@ -231,7 +225,7 @@ def pretrain(cfg: PretrainConfig, out: Path, ckpt_dir: Path, resume: bool = Fals
     def checkpoint() -> None:
         st = {"num_timesteps": int(model.num_timesteps), "wall_s": wall(), "history": history, "best": best,
               "pretrain": cfg.model_dump(mode="json"), "model": model_state(model)}
-        _save(ckpt_dir / LAST, model, vecnorm, st)
+        save_checkpoint(ckpt_dir / LAST, model, vecnorm, st)
 
     def start_round(rnd: int) -> None:
         mix.set_tasks([pool[k].env for k in draw(pool, cfg, rnd)])

@@ -1,0 +1,148 @@
+"""`seamgen learn` as a function: roll out a generalist zero-shot and fine-tune it, train a
+cell from scratch, or load a policy; then roll out and evaluate (docs/learn.md)."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+from seamgen.errors import PolicyError
+from seamgen.rl.config import TrainConfig
+from seamgen.rl.env import SeamEnv, start_configs
+from seamgen.rl.rollout import sb3_policy
+from seamgen.rl.train import MODEL, VECNORM, Progress, train
+
+FINE_TUNE_BUDGET_S = 60.0  # wall seconds of a fine-tune from a generalist (seamgen learn --budget-s)
+
+
+@dataclass
+class LearnOutcome:
+    metrics: dict
+    gates: dict[str, bool]
+    trajectory: dict
+    bundle_dir: Path  # the policy bundle to copy into RUN/policy
+    train: dict
+
+    @property
+    def ok(self) -> bool:
+        return all(self.gates.values())
+
+
+def checkpoint_dir(out: Path, explicit_out: bool, wc, cfg: TrainConfig) -> Path:
+    """Where a run keeps its checkpoints: next to an explicit --out folder (.NAME.ckpt), or
+    for the default timestamped run folder under seamgen-runs/ keyed by the cell inputs and
+    the settings, so that `--resume` finds it without knowing the run's name."""
+    import hashlib
+
+    from seamgen.rl.bundle import input_hashes
+
+    if explicit_out:
+        return out.parent / f".{out.name}.ckpt"
+    key = hashlib.sha256(json.dumps([input_hashes(wc), cfg.model_dump(mode="json", exclude={"timesteps"})],
+                                    sort_keys=True).encode()).hexdigest()[:16]
+    return out.parent / f".learn-{key}.ckpt"
+
+
+def learn(wc, cfg: TrainConfig, ckpt_dir: Path, load=None, init_from=None, resume: bool = False,
+          force: bool = False, progress: Progress | None = None, tensorboard=None, generalist: bool = False,
+          budget_s: float = FINE_TUNE_BUDGET_S, note: Callable[[str], None] = lambda s: None) -> LearnOutcome:
+    """`seamgen learn` as a function. load / init_from: paths of policy bundles or run
+    folders. generalist (the CLI's default, without load / init_from / resume): first a
+    zero-shot rollout of the generalist that fits the robot and tool, then, if a gate
+    fails, a fine-tune from it bounded by budget_s wall seconds; no generalist fits: from
+    scratch (`note` says why). The caller writes the run folder (with bundle_dir as
+    policy/) and may then remove ckpt_dir. metrics["train"]["source"] is zero-shot,
+    fine-tune, scratch or load."""
+    from seamgen.plan.common import check_reachable
+    from seamgen.plan.stage import make_scene
+    from seamgen.rl.bundle import check_inputs, load_bundle
+    from seamgen.rl.generalist import check_generalist, find_generalist, is_generalist
+
+    bundle = load_bundle(load) if load is not None else None
+    if bundle is not None:  # a policy that does not fit is refused before anything is built
+        if is_generalist(bundle):
+            check_generalist(bundle, wc)
+        else:
+            check_inputs(bundle, wc, force)
+    check_reachable(wc)
+    scene = make_scene(wc)
+    if bundle is not None:
+        out, figures = _zero_shot(wc, scene, bundle)
+        figures.update(source="load", loaded=str(bundle.path), timesteps=0 if is_generalist(bundle)
+                       else figures.get("timesteps"))
+        return _outcome(out, figures, bundle.path)
+    if generalist and init_from is None and not resume:
+        g, why = find_generalist(wc)
+        if g is None:
+            note(f"{why}: training from scratch")
+        else:
+            out, figures = _zero_shot(wc, scene, g)
+            if out.ok:
+                note(f"zero-shot: generalist {g.path.name!r} passed every gate without training")
+                return _outcome(out, {**figures, "source": "zero-shot", "timesteps": 0}, g.path)
+            failed = [f"seam {s['id']}: {s['reason']}" for s in out.metrics["seams"] if not s["ok"]]
+            note(f"zero-shot: generalist {g.path.name!r} failed ({'; '.join(failed) or 'gates'}); fine-tuning it "
+                 f"for at most {budget_s:g} s")
+            ft = TrainConfig.model_validate({**g.meta["config"], "timesteps": cfg.timesteps, "seed": cfg.seed,
+                                             "eval_every": cfg.eval_every, "checkpoint_every": cfg.checkpoint_every})
+            out, figures, bundle_dir = _train_and_roll(wc, scene, ft, ckpt_dir, g, False, progress, tensorboard,
+                                                       budget_s)
+            figures.update(source="fine-tune", policy=_policy_ref(g), zero_shot_failed=failed)
+            return _outcome(out, figures, bundle_dir)
+    init = None
+    if init_from is not None:
+        init = load_bundle(init_from)
+        if init.meta["spec"]["action"] != cfg.env.action:
+            raise PolicyError(f"--init-from policy uses the {init.meta['spec']['action']!r} action, this run "
+                              f"{cfg.env.action!r}", init.path)
+    out, figures, bundle_dir = _train_and_roll(wc, scene, cfg, ckpt_dir, init, resume, progress, tensorboard, None)
+    figures["source"] = "fine-tune" if init is not None else "scratch"
+    return _outcome(out, figures, bundle_dir)
+
+
+def _policy_ref(bundle) -> dict:
+    from seamgen.rl.bundle import WEIGHTS
+
+    return {"name": bundle.path.name, "sha256": bundle.meta.get("files", {}).get(WEIGHTS)}
+
+
+def _zero_shot(wc, scene, bundle):
+    """Roll a finished policy out on the cell (no training): (RolloutOutcome, train figures)."""
+    from seamgen.rl.bundle import check_spaces, load_policy
+    from seamgen.rl.rollout import rollout
+
+    cfg = TrainConfig.model_validate(bundle.meta["config"])
+    starts = start_configs(wc, scene, cfg.env)
+    env = SeamEnv(wc, starts, cfg.env, scene=scene)
+    check_spaces(bundle, env)
+    model, vecnorm = load_policy(bundle)
+    out = rollout(wc, env, scene, sb3_policy(model, vecnorm))
+    return out, {**bundle.meta.get("train", {}), "policy": _policy_ref(bundle)}
+
+
+def _train_and_roll(wc, scene, cfg: TrainConfig, ckpt_dir: Path, init, resume: bool, progress, tensorboard,
+                    budget_s: float | None):
+    from seamgen.rl.bundle import check_spaces, make_meta, save_bundle
+    from seamgen.rl.rollout import rollout
+
+    starts = start_configs(wc, scene, cfg.env)
+    env = SeamEnv(wc, starts, cfg.env, scene=scene)
+    if init is not None:
+        check_spaces(init, env)
+    res = train(wc, scene, starts, cfg, ckpt_dir, resume=resume, init_from=init, progress=progress,
+                tensorboard=tensorboard, budget_s=budget_s)
+    figures = res.figures()
+    meta = make_meta(wc, env, cfg, starts, cfg.seed, figures)
+    bundle_dir = save_bundle(Path(ckpt_dir) / "bundle", res.best_dir / MODEL, res.best_dir / VECNORM, meta)
+    out = rollout(wc, env, scene, sb3_policy(res.model, res.vecnorm))
+    return out, figures, bundle_dir
+
+
+def _outcome(out, figures: dict, bundle_dir: Path) -> LearnOutcome:
+    from seamgen.plan.stage import trajectory_arrays
+
+    m = dict(out.metrics)
+    m["train"] = figures
+    return LearnOutcome(m, out.gates, trajectory_arrays(out.evals), bundle_dir, figures)
