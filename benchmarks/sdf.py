@@ -2,17 +2,21 @@
 the batched group clearances (`BatchClearance`) against the FCL features (`SceneClearance`),
 side by side in one run. Writes benchmarks/results/sdf.json and prints tables.
 
-    .venv/bin/python benchmarks/sdf.py [--quick]
+    .venv/bin/python benchmarks/sdf.py [--quick] [--baseline REV]
 
 1. Point-to-body distance candidates on the door_inner body (46,632 triangles), points up
-   to 60 mm from the surface: libigl (exact), trimesh.proximity (exact), a cKDTree on dense
-   surface samples (approximate), the grid lookup; open3d / pysdf are not installed.
+   to 60 mm from the surface: libigl (exact), the compiled query's AABB tree (exact,
+   `sdfkernels.point_distances`), trimesh.proximity (exact), a cKDTree on dense surface
+   samples (approximate), the grid lookup; open3d / pysdf are not installed.
 2. Voxel size: build time, memory and trilinear error of door_inner's field per voxel.
 3. Per example cell: field build (cold) and cache load, memory, BatchClearance set-up,
    per-configuration query time at N = 8 / 16 / 32 / 64 vs SceneClearance on seam-following
    states (medians of repeats, CPU time, interleaved), fallbacks and exact refinements per
    configuration, and the error vs FCL by FCL distance band on 1,500 configurations with
-   joint noise 0 / 0.02 / 0.05 / 0.1 rad.
+   joint noise 0 / 0.02 / 0.05 / 0.1 rad. Then the states the batched env visits under
+   random actions (64 envs, steps 10-210, the N = 64 queries): CPU time per configuration
+   and the counters; with `--baseline REV` the BatchClearance of git revision REV
+   (seamgen/collision/sdf.py and sdfkernels.py as of REV) on the same states, interleaved.
 4. A synthetic 50k-triangle door-scale panel: build time and memory.
 5. The numba kernels' compile time: the first query in a fresh interpreter with an empty
    numba cache (cold, as in a fresh clone) and with the cache written (warm).
@@ -124,6 +128,18 @@ def candidates(mesh, m: int) -> dict:
     t0 = time.perf_counter()
     igl.point_mesh_squared_distance(P, V, F)
     out["libigl_point_mesh_squared_distance"] = {"exact": True, "pts_per_s": round(m / (time.perf_counter() - t0))}
+    from seamgen.collision.nearkernels import build_bvh, point_distances
+
+    t0 = time.perf_counter()
+    tree = build_bvh(np.ascontiguousarray(V[F[:, 0]]), np.ascontiguousarray(V[F[:, 1]]), np.ascontiguousarray(V[F[:, 2]]), 4)
+    tri = np.ascontiguousarray(np.concatenate([V[F[tree[4], 0]], V[F[tree[4], 1]], V[F[tree[4], 2]]], axis=1))
+    build = time.perf_counter() - t0  # includes the first call's compile when the numba cache is cold
+    point_distances(P[:10], *tree[:4], tri)
+    t0 = time.perf_counter()
+    d, _ = point_distances(P, *tree[:4], tri)
+    out["kernel_aabb_tree_point_distances"] = {"exact": True, "pts_per_s": round(m / (time.perf_counter() - t0)),
+                                               "build_s": round(build, 2),
+                                               "max_diff_vs_libigl_m": float(np.abs(d - ref).max())}
     k = min(m, 5000)
     t0 = time.perf_counter()
     trimesh.proximity.closest_point(mesh, P[:k])
@@ -227,6 +243,8 @@ def cell_row(name: str, repeats: int, noisy: int) -> dict:
     row["seam_fallbacks_per_config"] = round(batch.stats["fallbacks"] / n, 3)
     row["seam_nozzle_collides_per_config"] = round(batch.stats["collides"] / n, 3)
     row["seam_refined_parts_per_config"] = round(batch.stats["refined"] / n, 3)
+    row["seam_gjk_parts_per_config"] = round(batch.stats["gjk"] / n, 3)
+    row["seam_nozzles_proven_free_per_config"] = round(batch.stats["proven_free"] / n, 3)
     # accuracy on noisy states
     rng = np.random.default_rng(5)
     sig = rng.choice([0.0, 0.02, 0.05, 0.1], noisy)[:, None]
@@ -256,6 +274,84 @@ def cell_row(name: str, repeats: int, noisy: int) -> dict:
     row["noisy_configs"] = noisy
     row["error_vs_fcl"] = err
     row["contact_mismatches"] = int(((B <= 0) != (D <= 0)).sum())
+    return row
+
+
+def env_states(wc, scene, steps=(10, 210), n_envs: int = 64) -> list:
+    """The link poses of the N = n_envs clearance queries of a BatchSeamEnv under random
+    actions (seed 0), steps[0] to steps[1] (resets query fewer configurations: left out)."""
+    from seamgen.rl.batch import BatchSeamEnv
+    from seamgen.rl.config import TrainConfig
+
+    cfg = TrainConfig()
+    env = BatchSeamEnv(wc, start_configs(wc, scene, cfg.env), n_envs, cfg.env, scene=scene)
+    env.seed(0)
+    env.reset()
+    A = np.random.default_rng(0).uniform(-1, 1, (steps[1], n_envs, 6)).astype(np.float32)
+    for a in A[:steps[0]]:
+        env.step(a)
+    rec, query = [], env.clearance.query
+
+    def spy(P):
+        if len(P) == n_envs:
+            rec.append(np.array(P))
+        return query(P)
+
+    env.clearance.query = spy
+    for a in A[steps[0]:]:
+        env.step(a)
+    env.clearance.query = query
+    return rec
+
+
+def baseline_class(rev: str):
+    """BatchClearance as of git revision `rev` (its sdf.py and kernel modules in a temporary
+    package, importing its kernels from there)."""
+    import subprocess
+    import sys
+
+    tmp = Path(tempfile.mkdtemp(prefix="sdf-baseline-"))
+    pkg = tmp / "sdf_baseline"
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text("")
+    names = ("sdf", "sdfkernels", "nearkernels")
+    for name in names:
+        got = subprocess.run(["git", "-C", str(ROOT), "show", f"{rev}:seamgen/collision/{name}.py"],
+                             capture_output=True, text=True)
+        if got.returncode != 0:  # a revision before the kernels were split
+            continue
+        src = got.stdout
+        for n in names[1:]:
+            src = src.replace(f"seamgen.collision.{n}", f"sdf_baseline.{n}")
+        (pkg / f"{name}.py").write_text(src)
+    sys.path.insert(0, str(tmp))
+    return importlib.import_module("sdf_baseline.sdf").BatchClearance
+
+
+def env_row(name: str, repeats: int, baseline=None) -> dict:
+    """CPU µs per configuration on the batched env's random-action states (N = 64), the
+    counters per configuration, and the baseline's time on the same states, interleaved."""
+    wc = load_workcell(None, None, ROOT / "cells" / name / "cell.yaml")
+    scene = make_scene(wc)
+    Ps = env_states(wc, scene)
+    groups = feature_groups(wc)
+    runs = {"batch": BatchClearance(scene, groups)}
+    if baseline is not None:
+        runs["baseline"] = baseline(scene, groups, runs["batch"].field)
+    for b in runs.values():
+        b.query(Ps[0])
+    ts = {k: [] for k in runs}
+    for _ in range(repeats):
+        for k, b in runs.items():
+            ts[k].append(cpu_median(lambda: [b.query(P) for P in Ps], 1))
+    row = {"cell": name, "queries": len(Ps), "configs": 64 * len(Ps)}
+    for k, v in ts.items():
+        row[f"{k}_us_per_config"] = round(float(np.median(v)) / (64 * len(Ps)) * 1e6, 1)
+    b = runs["batch"]
+    b.stats = dict.fromkeys(b.stats, 0)
+    for P in Ps:
+        b.query(P)
+    row["per_config"] = {k: round(v / b.stats["configs"], 4) for k, v in b.stats.items() if k not in ("configs",)}
     return row
 
 
@@ -289,6 +385,7 @@ def numba_compile() -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true", help="fewer repeats and points")
+    ap.add_argument("--baseline", metavar="REV", help="time BatchClearance as of git revision REV on the env states too")
     args = ap.parse_args()
     repeats, noisy = (2, 300) if args.quick else (5, 1500)
     out: dict = {"machine": f"{platform.machine()}, {os.cpu_count()} cores", "load_average": os.getloadavg()[0]}
@@ -310,6 +407,13 @@ def main() -> None:
               f"scene {r['scene_us_per_config']} us/config, batch N16 / N64 {r['batch_N16_us_per_config']} / "
               f"{r['batch_N64_us_per_config']} us/config, "
               f"fallbacks {r['seam_fallbacks_per_config']}/config, errors {r['error_vs_fcl']}")
+    base = baseline_class(args.baseline) if args.baseline else None
+    out["baseline"] = args.baseline
+    out["env_states"] = []
+    for name in CELLS:
+        r = env_row(name, 3 if args.quick else 5, base)
+        out["env_states"].append(r)
+        print(f"{name} env states: {r}")
     panel = curved_panel(50_000)
     t0 = time.perf_counter()
     f = BodyField.build(panel, cache=False)

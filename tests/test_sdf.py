@@ -20,9 +20,9 @@ CELLS = ("door_inner", "wheel_arch", "roof_ditch")
 CONFIGS = 1000  # random configurations near each body
 NEAR_TOL = 0.5e-3  # m: |batch - FCL| where FCL is below 20 mm (the brief's tolerance)
 NEAR_ZONE = 0.020  # m
-# m: beyond 20 mm: measured ≤ 0.22 mm with exact point distances up to the cap (the default,
-# benchmarks/results/sdf.json) and ≤ 0.80 mm with the field's own estimate from 20 mm on
-# (`refine` = 20 mm), over the three cells; asserted with margin
+# m: beyond 20 mm: measured ≤ 0.7 mm with the best sample's distance to the triangles nearest
+# its voxel's corners (the default, benchmarks/results/sdf.json) and ≤ 0.80 mm with the
+# field's own estimate (`far="field"`), over the three cells; asserted with margin
 FAR_TOL = 1.5e-3
 BODY_POINT_TOL = 2.5e-3  # m: a reported body point lies this close to the body (field zone)
 
@@ -134,10 +134,11 @@ def test_nearest_points_are_on_the_body_and_that_far_apart(comparisons, name):
 
 
 def test_the_field_alone_answers_beyond_refine_within_the_far_tolerance(comparisons):
-    """With exact point distances only below 20 mm, the features from 20 mm to the cap are
-    the field's trilinear estimate: within FAR_TOL of FCL, the body point on the body."""
+    """With the field's own estimate from 20 mm on (`far="field"`), the features from 20 mm
+    to the cap are the trilinear estimate: within FAR_TOL of FCL, the body point near the
+    body."""
     c = comparisons["wheel_arch"]
-    batch = BatchClearance(c["scene"], c["groups"], c["field"], refine=NEAR_ZONE)
+    batch = BatchClearance(c["scene"], c["groups"], c["field"], refine=NEAR_ZONE, far="field")
     P, D, cap = c["P"], c["D"], c["cap"]
     got = [batch.query(P[s:s + 16]) for s in range(0, len(P), 16)]
     B = np.concatenate([g.distance for g in got])
@@ -150,6 +151,97 @@ def test_the_field_alone_answers_beyond_refine_within_the_far_tolerance(comparis
     body = c["wc"].body
     d2, _, _ = igl.point_mesh_squared_distance(bp[grid], np.asarray(body.vertices, float), np.asarray(body.faces))
     assert np.sqrt(d2).max() <= BODY_POINT_TOL
+
+
+@pytest.mark.parametrize("name", CELLS)
+def test_a_batch_answers_what_its_configurations_answer_one_by_one(comparisons, name):
+    """Every owner's answer depends on its pose alone (the batched env against the scalar
+    one relies on it), and the nozzle proven free in the kernel is what FCL says."""
+    c = comparisons[name]
+    P = c["P"][:48]
+    whole = c["batch"].query(P)
+    for i in range(0, 48, 7):
+        one = c["batch"].query(P[i:i + 1])
+        np.testing.assert_array_equal(one.distance[0], whole.distance[i])
+        np.testing.assert_array_equal(one.robot_point[0], whole.robot_point[i])
+        np.testing.assert_array_equal(one.body_point[0], whole.body_point[i])
+    fcl_nozzle = BatchClearance(c["scene"], c["groups"], c["field"], prove_free=0).query(P)
+    np.testing.assert_array_equal(fcl_nozzle.distance, whole.distance)
+
+
+def test_the_kernels_tree_distances_are_libigls(comparisons):
+    """The AABB tree of the compiled query (`nearkernels.build_bvh`) gives libigl's exact
+    point distances and closest points; the triangles nearest a point's voxel corners never
+    give less than that (they are real triangles), and nearly always the same."""
+    from seamgen.collision.sdfkernels import _corner_nearest
+
+    c = comparisons["wheel_arch"]
+    batch, body, field = c["batch"], c["wc"].body, c["field"]
+    X = BENCH.near_points(body, 5000, seed=3)
+    d, C = batch.point_distances(X)
+    d2, _, C2 = igl.point_mesh_squared_distance(X, np.asarray(body.vertices, float), np.asarray(body.faces))
+    np.testing.assert_allclose(d, np.sqrt(d2), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(C, C2, rtol=0, atol=1e-9)
+    fc = (*batch._kff[:4], *batch._kfi)
+    inside = d < field.band - 0.01
+    dc = np.array([np.sqrt(_corner_nearest(*((x - field.origin) / field.voxel), fc, field._base,
+                                           field.nearest.ravel(), batch._tri0, *x)[0]) for x in X[inside]])
+    assert (dc >= d[inside] - 1e-12).all()
+    assert np.mean(dc <= d[inside] + 1e-9) > 0.95
+
+
+def test_gjk_gives_fcls_hull_to_triangle_distance(comparisons):
+    """`nearkernels.gjk` (the hull against one body triangle, below near) against FCL's exact
+    distance of the hull's surface triangles and that triangle (as `CollisionScene._exact`),
+    for the gun and link_5 placed at random 1-15 mm from random body triangles: the same
+    distance (1e-9 m), realised by the witness points."""
+    import fcl
+
+    from seamgen.collision.nearkernels import gjk
+    from seamgen.collision.shapes import fcl_bvh
+
+    c = comparisons["wheel_arch"]
+    batch, body = c["batch"], c["wc"].body
+    V, F = np.asarray(body.vertices, float), np.asarray(body.faces)
+    rng = np.random.default_rng(4)
+    req = fcl.DistanceRequest(enable_nearest_points=True)
+    sW, sA, sB, lam, v, tl, bl, out = (np.empty((4, 3)), np.empty((4, 3)), np.empty((4, 3)), np.empty(4),
+                                       np.empty(3), np.empty(4), np.empty(3), np.empty(7))
+    idx, hint = np.empty(4, np.int64), np.zeros(1, np.int64)
+    checked = 0
+    for name in ("gun", "link_5"):
+        u = [p.name for p in batch._parts].index(name)
+        part = batch._parts[u]
+        k0, k1 = batch._hull_off[u], batch._hull_off[u + 1]
+        Kv = batch._hullv[k0:k1]
+        surface = fcl_bvh(part.hull)  # FCL's exact hull distance: its surface triangles (CollisionScene._exact)
+        for _ in range(60):
+            t = F[rng.integers(len(F))]
+            T = V[t]
+            # the hull's nearest vertex toward the triangle 1-15 mm away from it, turned at random
+            q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+            Kw = Kv @ q.T
+            n = np.cross(T[1] - T[0], T[2] - T[0])
+            n /= np.linalg.norm(n)
+            shift = T.mean(axis=0) + n * rng.uniform(0.001, 0.015) - Kw[np.argmin(Kw @ n)]
+            Tl = (T - shift) @ q  # the triangle in the hull's frame
+            hint[0] = k0
+            r = gjk(batch._hullv, k0, k1, Tl, np.inf, out, n @ q, sW, sA, sB, lam, v, idx, tl, bl, *batch._nbr, hint)
+            tri = fcl.BVHModel()
+            tri.beginModel(1, 3)
+            tri.addSubModel(T, np.array([[0, 1, 2]]))
+            tri.endModel()
+            res = fcl.DistanceResult()
+            ref = fcl.distance(fcl.CollisionObject(surface, fcl.Transform(q, shift)),
+                               fcl.CollisionObject(tri), req, res)
+            if ref <= 0:
+                continue
+            assert r == 0
+            assert abs(out[0] - ref) <= 1e-9
+            pa, pb = out[1:4] @ q.T + shift, out[4:7] @ q.T + shift
+            assert abs(np.linalg.norm(pa - pb) - out[0]) <= 1e-12
+            checked += 1
+    assert checked >= 100
 
 
 def test_the_nozzle_is_contact_only(comparisons):
@@ -189,7 +281,7 @@ def test_the_cache_loads_the_same_field_and_keys_by_mesh(cache):
     b = BodyField.build(mesh)
     warm = time.perf_counter() - t0
     assert b.loaded and warm < cold
-    for k in ("index", "centre", "values", "origin"):
+    for k in ("index", "centre", "values", "nearest", "origin"):
         np.testing.assert_array_equal(getattr(a, k), getattr(b, k))
     P = np.random.default_rng(0).uniform(-0.2, 0.2, (500, 3))
     np.testing.assert_array_equal(a.query(P)[0], b.query(P)[0])

@@ -8,15 +8,17 @@ The field (measured: docs/benchmarks.md "Clearance features at batch speed (issu
 ---------------------------------------------------------------------------------------
 Exact unsigned distances (libigl `point_mesh_squared_distance`, ~0.2-0.5 M points/s on 2
 cores) at the corners of a 5 mm grid, kept in 8³-voxel bricks only where the body is within
-`band` (60 mm), trilinear in between: ~3 M lookups/s in numpy (`BodyField.lookup`), ~20-50 ns
-per lookup in the compiled cluster walk (`seamgen.collision.sdfkernels`). Its error (≤ 1 mm from 5 mm
-on; up to half a voxel at the surface, where |d| has its kink) is why the field only *culls
-and ranks*: the reported distances come from exact point distances (libigl) or from FCL.
-4 mm voxels halve the error but take twice the build time; the 5 mm field of a door is
-~4-9 MB and builds in 3-5 s, once per body (cached on disk by the mesh's sha256).
+`band` (60 mm), trilinear in between: ~3 M lookups/s in numpy (`BodyField.lookup`), ~10-25 ns
+per lookup in the compiled query (`seamgen.collision.sdfkernels`), with the body triangle
+nearest each corner (`BodyField.nearest`). Its error (≤ 1 mm from 5 mm on; up to half a
+voxel at the surface, where |d| has its kink) is why the field only *culls and ranks*: the
+reported distances are distances to real body triangles (those nearest a sample's voxel
+corners, an AABB tree's, GJK's) or FCL's. 4 mm voxels halve the error but take twice the
+build time; the 5 mm field of a door is ~9-19 MB with the triangle indices and builds in 3-5
+s, once per body (cached on disk by the mesh's sha256).
 
-Size: one module for the field and its one client (~600 lines): the batch query hands the
-field's brick layout to the compiled walk (`sdfkernels.estimate`) directly."""
+Size: one module for the field and its one client (~700 lines): the batch query hands the
+field's brick layout to the compiled query (`sdfkernels.clearances`) directly."""
 
 from __future__ import annotations
 
@@ -32,7 +34,7 @@ import numpy as np
 
 from seamgen.collision.groups import GroupClearance
 
-FIELD_VERSION = 3  # bump when the field's layout or build changes: the disk cache is keyed by it
+FIELD_VERSION = 4  # bump when the field's layout or build changes: the disk cache is keyed by it
 VOXEL_M = 0.005  # m: grid spacing (docs/benchmarks.md "Clearance features at batch speed")
 BAND_M = 0.06  # m: distances are exact up to here, `band` beyond
 BRICK = 8  # voxels per brick edge; a brick stores (BRICK + 1)^3 corner values
@@ -70,17 +72,20 @@ def _write_atomic(path: Path, arrays: dict) -> None:
         raise
 
 
-def _exact_distances(V: np.ndarray, F: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """Exact unsigned distances (m) of points (M, 3) to the triangles (libigl AABB tree)."""
+def _exact_distances(V: np.ndarray, F: np.ndarray, points: np.ndarray, nearest: bool = False):
+    """Exact unsigned distances (m) of points (M, 3) to the triangles (libigl AABB tree), and
+    with `nearest` the index of the nearest triangle of each point (M,)."""
     import igl
 
     tree = igl.AABB()
     tree.init(V, F)
     out = np.empty(len(points))
+    tri = np.empty(len(points), np.int32)
     for s in range(0, len(points), _CHUNK):
-        d2, _, _ = tree.squared_distance(V, F, np.ascontiguousarray(points[s:s + _CHUNK]))
+        d2, i, _ = tree.squared_distance(V, F, np.ascontiguousarray(points[s:s + _CHUNK]))
         out[s:s + _CHUNK] = np.sqrt(np.maximum(d2, 0.0))
-    return out
+        tri[s:s + _CHUNK] = np.asarray(i).ravel()
+    return (out, tri) if nearest else out
 
 
 class BodyField:
@@ -91,14 +96,17 @@ class BodyField:
     of (brick+1)³ corner distances (`values`, float32; corners shared with the neighbours are
     stored twice, so one lookup serves a trilinear interpolation); brick 0 is a dummy filled
     with `band` that every other cell points to. Corner values are exact (libigl), clamped to
-    `band`. `centre` (float32, per cell) is a lower bound of the distance of the cell centre
+    `band`; `nearest` (int32, the layout of `values`) is the body triangle nearest each
+    corner (-1 where the corner is at `band`): the candidates of a point's exact distance
+    (`BatchClearance`). `centre` (float32, per cell) is a lower bound of the distance of the cell centre
     (exact near the band), so that centre − |x − centre| bounds the distance of any point x
     of the cell from below: it culls parts far beyond the band.
 
     Build with `BodyField.build(mesh)` (cached on disk, see `cache_dir`)."""
 
     def __init__(self, origin, voxel: float, band: float, brick: int, reach: float,
-                 index: np.ndarray, centre: np.ndarray, values: np.ndarray, key: str = ""):
+                 index: np.ndarray, centre: np.ndarray, values: np.ndarray, key: str = "",
+                 nearest: np.ndarray | None = None):
         self.origin = np.asarray(origin, float)
         self.voxel, self.band, self.brick, self.reach = float(voxel), float(band), int(brick), float(reach)
         if self.brick & (self.brick - 1):
@@ -106,6 +114,8 @@ class BodyField:
         self.index = np.ascontiguousarray(index, dtype=np.int32)
         self.centre = np.array(centre, dtype=np.float32)  # a copy: boundary cells are clamped below
         self.values = np.ascontiguousarray(values, dtype=np.float32)
+        self.nearest = (np.full(self.values.shape, -1, np.int32) if nearest is None
+                        else np.ascontiguousarray(nearest, dtype=np.int32))
         self.key = key
         self.shape = np.array(self.index.shape)
         self.loaded = False  # True when `build` read it from the cache
@@ -145,17 +155,19 @@ class BodyField:
         if cache and path.exists():
             try:
                 with np.load(path) as z:
-                    f = cls(z["origin"], voxel, band, brick, reach, z["index"], z["centre"], z["values"], key)
+                    f = cls(z["origin"], voxel, band, brick, reach, z["index"], z["centre"], z["values"], key,
+                            z["nearest"])
                 f.loaded, f.build_seconds = True, time.perf_counter() - t0
                 return f
             except (OSError, KeyError, ValueError):
                 pass  # a damaged file is rebuilt
-        origin, index, centre, values = _build_arrays(V, F, voxel, band, brick, reach)
-        f = cls(origin, voxel, band, brick, reach, index, centre, values, key)
+        origin, index, centre, values, nearest = _build_arrays(V, F, voxel, band, brick, reach)
+        f = cls(origin, voxel, band, brick, reach, index, centre, values, key, nearest)
         f.build_seconds = time.perf_counter() - t0
         if cache:
             try:
-                _write_atomic(path, {"origin": f.origin, "index": f.index, "centre": f.centre, "values": f.values})
+                _write_atomic(path, {"origin": f.origin, "index": f.index, "centre": f.centre, "values": f.values,
+                                     "nearest": f.nearest})
             except OSError:  # a read-only cache is fine: it is an optimisation
                 pass
         return f
@@ -163,7 +175,8 @@ class BodyField:
     @property
     def nbytes(self) -> int:
         """Bytes of every array the field holds (stored and lookup tables)."""
-        return int(sum(a.nbytes for a in (self.index, self.centre, self.values, self._base, self._centre_vox)))
+        return int(sum(a.nbytes for a in (self.index, self.centre, self.values, self.nearest, self._base,
+                                          self._centre_vox)))
 
     @property
     def bricks(self) -> int:
@@ -233,9 +246,10 @@ class BodyField:
 
 
 def _build_arrays(V, F, h, band, B, reach):
-    """origin, index, centre, values of a field (see BodyField): exact distances at the
-    cell centres, bricks for the cells that may hold a point nearer than band, exact
-    distances at the corners of those bricks that may be nearer than band (others: band)."""
+    """origin, index, centre, values, nearest of a field (see BodyField): exact distances at
+    the cell centres, bricks for the cells that may hold a point nearer than band, exact
+    distances and nearest triangles at the corners of those bricks that may be nearer than
+    band (others: band and -1)."""
     bs = B * h
     lo, hi = V.min(axis=0), V.max(axis=0)
     n = np.maximum(1, np.ceil((hi - lo + 2 * reach) / bs).astype(int))
@@ -269,28 +283,37 @@ def _build_arrays(V, F, h, band, B, reach):
     np.maximum.at(best, inv, lbc)
     need = best < band
     vals = np.full(len(uid), band)
+    near_tri = np.full(len(uid), -1, np.int32)
     pts = origin + np.column_stack(np.unravel_index(uid[need], n * B + 1)) * h
-    vals[need] = np.minimum(_exact_distances(V, F, pts), band)
+    dn, near_tri[need] = _exact_distances(V, F, pts, nearest=True)
+    vals[need] = np.minimum(dn, band)
+    near_tri[vals >= band] = -1
     values = np.empty((len(keep) + 1, S, S, S), np.float32)
     values[0] = band
     values[1:] = vals[inv].reshape(len(keep), S, S, S)
+    nearest = np.full(values.shape, -1, np.int32)
+    nearest[1:] = near_tri[inv].reshape(len(keep), S, S, S)
     index = np.zeros(len(cells), np.int32)
     index[keep] = np.arange(1, len(keep) + 1, dtype=np.int32)
-    return origin, index.reshape(n), centre.reshape(n).astype(np.float32), values
+    return origin, index.reshape(n), centre.reshape(n).astype(np.float32), values, nearest
 
 
 # -- per-group clearances of a batch ------------------------------------------------------
 SPACING_M = 0.002  # m: covering radius of the samples on each part's hull surface
-NEAR_M = 0.006  # m: a part estimated nearer than this gets the exact FCL answer
-REFINE_M = 0.05  # m: parts estimated nearer than this get exact point distances (libigl)
+NEAR_M = 0.006  # m: a part estimated nearer than this gets the exact hull distance (GJK, FCL on contact)
+REFINE_M = 0.02  # m: below, the hull against the best sample's nearest triangle too (GJK); beyond: `far`
 CLUSTER_M = 0.005  # m: finest cluster cell; the coarser levels double it (FACTORS)
-FACTORS = (2, 2, 2)
+FACTORS = (2, 2, 2, 2)  # coarsest cells 80 mm: a big link's top level stays small
 SLACK_M = 0.0015  # m: pruning margin for the field's interpolation error
-TOP_K = 2  # finest points per part whose exact distances are computed in the refine zone
+TOP_K = 1  # samples per part whose distances to the body are computed below the cap
 NEAR_MARGIN_M = 0.0005  # m: `near` exceeds spacing + √3/2 voxel by at least this
 MAX_POINTS = 150_000  # samples per part at most (a big hull gets a coarser spacing and `near`)
-_IGL_CHUNK = 24  # points per libigl call at query time
-TOP_CLUSTERS = 24  # finest clusters per part evaluated point by point (0: all that may hold the minimum)
+TOP_CLUSTERS = 8  # finest clusters per part evaluated point by point (0: all that may hold the minimum)
+BEAM = 12  # clusters per coarser level kept per part (0: all that may hold the minimum)
+BEAM_ALPHA = 0.5  # the coarse levels rank by estimate - BEAM_ALPHA * radius
+BVH_LEAF = 4  # triangles per leaf of the body's AABB tree
+FAR_BOUND_M = 0.03  # m: levels of smaller clusters skip the far-field bound (its sqrt costs more than it prunes)
+PROVE_FREE = 8  # GJK calls at most to prove a contact-only part free before FCL decides (0: FCL always)
 
 
 def _cluster(X: np.ndarray, cell: float, factors=(3, 3)):
@@ -374,6 +397,23 @@ def _part_samples(hull, spacing: float, cluster: float, factors: tuple):
     return X, lv
 
 
+def _hull_graph(hulls, offsets):
+    """The edge graph of the hulls' vertices (concatenated, vertex k of hull h at offsets[h]
+    + k) in CSR: (neighbour offsets (V+1,), neighbours): GJK's supports climb along it."""
+    nbrs = []
+    for h, off in zip(hulls, offsets):
+        e = np.asarray(h.edges_unique, np.int64).reshape(-1, 2)
+        nv = len(h.vertices)
+        lists = [[] for _ in range(nv)]
+        for a, b in e:
+            lists[a].append(b + off)
+            lists[b].append(a + off)
+        nbrs += lists
+    ptr = np.cumsum([0] + [len(x) for x in nbrs]).astype(np.int64)
+    flat = np.array([j for x in nbrs for j in x], np.int64)
+    return ptr, flat
+
+
 class BatchClearance:
     """The learning features of `SceneClearance` for N configurations in one call, on a
     `BodyField`: per group the distance of its parts to the body capped at the group's cap
@@ -381,47 +421,70 @@ class BatchClearance:
 
     Each part (a convex hull of `scene.parts`) is represented by points on its hull surface
     within `spacing` of every surface point (`surface_samples`; coarser for big hulls, at
-    most `max_points` per part), in nested grid clusters (cells of `cluster` times 8, 4, 2,
-    1 for the default `factors`), in its link frame. A query places each part's bounding
+    most `max_points` per part), in nested grid clusters (cells of `cluster` times 16, 8, 4,
+    2, 1 for the default `factors`), in its link frame. A query places each part's bounding
     sphere, then its clusters level by level, keeping a cluster while the field's distance
-    at its representative point minus its radius is below the cap and below the best
-    distance found for the part + `slack`; of the finest clusters it keeps the
-    `top_clusters` best (a gun parallel to the sheet ties over hundreds of them). The part's
-    estimate is the smallest field distance over the surviving points (the walk is compiled:
-    `sdfkernels.estimate`, one owner = (configuration, part) at a time). Then per part:
+    at its representative sample minus its radius is below the cap and below the best
+    distance found for the part + `slack`; of those it keeps the `beam` best per coarser
+    level (smallest distance − `beam_alpha`·radius) and the `top_clusters` best finest ones
+    (a gun parallel to the sheet ties over hundreds of them), and always every cluster
+    whose bound is below `near`. The part's estimate is the smallest field distance over
+    the evaluated samples. The walk and all that follows but FCL are one compiled call
+    (`sdfkernels.clearances`, one owner = (configuration, part) at a time). Per part:
 
     * estimate ≥ cap: nothing nearer than the cap;
-    * estimate < `near` (per part, see below): the exact FCL answer (`CollisionScene._exact`;
-      parts named "nozzle" go to `fcl.collide` straight from their bounding sphere: 0 on
-      contact, else the cap), as SceneClearance;
-    * estimate < `refine` (default: the whole band below the caps): exact point-to-mesh
-      distances (libigl) of the part's `top_k` points with the smallest estimates; the
-      smallest is the distance, that point and its closest body point the nearest points;
-    * else the field's estimate, its point, and the body point robot − d·∇d/|∇d|.
+    * estimate < `near` (per part, see below): the exact distance of the hull to the body
+      triangles near it (GJK against each triangle within reach of the samples estimated
+      nearer than the best sample's distance + spacing + √3/2·voxel), exact like FCL; on
+      possible contact the FCL answer (`CollisionScene._exact`: −penetration depth).
+      Contact-only parts (named "nozzle", as in SceneClearance: 0 on contact, else the cap)
+      are proven free in the kernel when they are (no sample within reach of the body, or
+      each triangle near those samples separated from the hull; at most `prove_free` GJK
+      calls), else `fcl.collide` decides;
+    * estimate < `refine`: of the `top_k` samples with the smallest estimates, the distance
+      to the body triangles nearest the corners of its voxel (an AABB tree of the body when
+      none has one), and with `polish` the hull against that triangle (GJK: the part's
+      distance to that triangle, never more than the sample's); the points are that pair;
+    * else (`far`): "corners", the best sample's distance to the triangles nearest its
+      voxel's corners and that point, or "field", the field's estimate and the body point
+      robot − d·∇d/|∇d|.
 
     Contact is never missed: if a part touches the body, a sample lies within the part's
     spacing of the touching point, and the trilinear estimate exceeds the true distance by
     at most half a voxel diagonal (√3/2·voxel) wherever it is used, so with
     near = max(`near`, spacing + √3/2·voxel + 0.5 mm) per part, no cluster holding that
-    sample is pruned and the part gets the exact test (a body piece wholly inside a hull,
-    touching no hull face, is the one case surface samples cannot see). Group results follow
-    SceneClearance: distance == cap and NaN points when nothing is nearer, ≤ 0 on contact
-    (−penetration depth from FCL; NaN points for the contact-only nozzle).
+    sample is pruned (the rank cuts never drop a cluster whose bound is below near) and the
+    part gets the exact test (a body piece wholly inside a hull, touching no hull face, is
+    the one case surface samples cannot see). Group results follow SceneClearance:
+    distance == cap and NaN points when nothing is nearer, ≤ 0 on contact (−penetration
+    depth from FCL; NaN points for the contact-only nozzle). Every owner's answer depends on
+    its pose alone: a batch gives what its configurations give one by one.
 
-    Queries move the scene's FCL objects (like SceneClearance): one instance per thread.
-    `stats` counts calls, configurations, FCL fallbacks, nozzle contact tests and refined
-    parts."""
+    Queries move the scene's FCL objects (like SceneClearance) and reuse work arrays: one
+    instance per thread. `stats` counts calls, configurations, FCL answers (fallbacks:
+    possible contact), nozzle FCL contact tests (collides), parts answered below `refine`
+    (refined), parts answered by GJK below near (gjk) and its GJK calls (gjk_calls),
+    contact-only parts proven free in the kernel (proven_free) and its GJK calls
+    (free_gjk_calls)."""
 
     def __init__(self, scene, groups: dict[str, tuple[tuple[str, ...], float]], field: BodyField | None = None,
                  spacing: float = SPACING_M, near: float = NEAR_M, refine: float = REFINE_M,
                  cluster: float = CLUSTER_M, factors=FACTORS, slack: float = SLACK_M, top_k: int = TOP_K,
-                 top_clusters: int = TOP_CLUSTERS, max_points: int = MAX_POINTS):
-        import igl
+                 top_clusters: int = TOP_CLUSTERS, max_points: int = MAX_POINTS, beam=BEAM,
+                 beam_alpha: float = BEAM_ALPHA, polish: bool = True, prove_free: int = PROVE_FREE,
+                 far: str = "corners"):
+        from seamgen.collision.nearkernels import build_bvh
 
         self.scene = scene
         self.field = field if field is not None else BodyField.build(scene.body)
-        self.near, self.refine, self.slack, self.top_k = float(near), float(refine), float(slack), int(top_k)
-        self.top_clusters = int(top_clusters)
+        self.near, self.refine, self.slack, self.top_k = float(near), float(refine), float(slack), max(1, int(top_k))
+        self.top_clusters, self.beam_alpha = int(top_clusters), float(beam_alpha)
+        # clusters kept per coarser level: one count for all, or one per level (coarsest first)
+        self.beam = np.broadcast_to(np.asarray(beam, np.int64), (len(factors),)).copy()
+        self.polish, self.prove_free = bool(polish), int(prove_free)
+        if far not in ("corners", "field"):
+            raise ValueError(f"far must be 'corners' or 'field', not {far!r}")
+        self.far = far
         self.spacing = float(spacing)
         index = {p.name: k for k, p in enumerate(scene.parts)}
         self.groups = {g: (tuple(parts), float(cap)) for g, (parts, cap) in groups.items()}
@@ -432,7 +495,7 @@ class BatchClearance:
         self._parts = [scene.parts[k] for k in used]  # the parts any group needs, "u" below
         self._group_of = [[used.index(k) for k in g] for g in idx]
         self._ucap = np.array([max(self._cap[g] for g, ks in enumerate(idx) if k in ks) for k in used])
-        self._parent = np.array([p.parent for p in self._parts], int)
+        self._parent = np.array([p.parent for p in self._parts], np.int64)
         self._c1 = np.array([p.c1 for p in self._parts]).reshape(-1, 3)
         self._r1 = np.array([p.r1 for p in self._parts])
         self._contact_only = np.array([p.name == "nozzle" for p in self._parts], bool)
@@ -460,19 +523,20 @@ class BatchClearance:
                 lv = [(np.zeros((0, 3)), np.zeros(0), np.zeros(0, int), np.zeros(0, int))]
             rep, rad, c0, cc = (np.concatenate(col) for col in zip(*lv))
             self._levels.append((np.column_stack([rep, rad]), c0, cc))
-        # the far-field bound matters only where a cluster's radius exceeds band - threshold
-        self._bound = [bool(lv[0][:, 3].max(initial=0.0) > self.field.band - self._thr.max() - self.slack)
+        # the far-field bound matters only where a cluster's radius exceeds band - threshold,
+        # and pays for its square root only on the coarse levels (FAR_BOUND_M)
+        self._bound = [bool(lv[0][:, 3].max(initial=0.0) > max(self.field.band - self._thr.max() - self.slack, FAR_BOUND_M))
                        for lv in self._levels]
-        self._member = np.zeros((len(self.names), len(used)), bool)
+        # per group its parts (indices into _parts, ascending, -1 padded): `sdfkernels.group_min`
+        self._members = np.full((len(self.names), max([1] + [len(g) for g in self._group_of])), -1, np.int64)
         for g, us in enumerate(self._group_of):
-            self._member[g, us] = True
-        self._tile_cache: dict[int, dict] = {}
+            self._members[g, :len(us)] = sorted(us)
         self._top = np.array(top, int).reshape(-1, 2)  # per part: first top-level cluster, count
-        # the kernel's tables (`sdfkernels.estimate`): per part floats and ints, the levels
-        # concatenated, the field's lookup constants
+        # the kernel's tables (`sdfkernels.clearances`): per part floats and ints, the levels
+        # concatenated, the field's lookup constants, the hulls, the body's AABB tree
         co = self._contact_only
         self._kpart_f = np.column_stack([self._c1, self._r1, self._thr, np.where(co, 0.0, self.slack),
-                                         self._near, self._ucap]).reshape(-1, 8)
+                                         self._near, self._ucap, self._spacing]).reshape(-1, 9)
         self._kpart_i = np.column_stack([co.astype(np.int64), self._top]).reshape(-1, 3).astype(np.int64)
         self._klevels = (np.ascontiguousarray(np.concatenate([lv[0][:, :3] for lv in self._levels])),
                          np.concatenate([lv[0][:, 3] for lv in self._levels]),
@@ -481,18 +545,33 @@ class BatchClearance:
                          np.cumsum([0] + [len(lv[1]) for lv in self._levels]).astype(np.int64),
                          np.array(self._bound, np.bool_))
         f = self.field
-        self._kfield = np.array([*f._umax[:, 0], f._cstride[0], f._cstride[1], f.brick, f.voxel, f._shift], float)
+        self._kff = np.array([*f._umax[:, 0], f.voxel], float)
+        self._kfi = np.array([f._cstride[0], f._cstride[1], f.brick, f._shift], np.int64)
         self._width = int(width)
-        self._co_list = co.tolist()
+        # the kernel's work arrays, kept between calls (fresh large arrays cost page faults):
+        # cluster indices (current, next level), estimates, rank keys, kept flags, balls, ball keys
+        self._scratch = (np.empty(width, np.int64), np.empty(width, np.int64), np.empty(width), np.empty(width),
+                         np.zeros(width, np.bool_), np.empty((width, 4)), np.empty(width))
+        hulls = [np.asarray(p.hull.vertices, float).reshape(-1, 3) for p in self._parts]
+        self._hullv = np.ascontiguousarray(np.concatenate(hulls) if hulls else np.zeros((0, 3)))
+        self._hull_off = np.cumsum([0] + [len(h) for h in hulls]).astype(np.int64)
+        self._nbr = _hull_graph([p.hull for p in self._parts], self._hull_off)
         V = np.ascontiguousarray(scene.body.vertices, dtype=np.float64)
-        self._lo, self._hi = V.min(axis=0), V.max(axis=0)
         F = np.ascontiguousarray(scene.body.faces, dtype=np.int64)
-        self._V, self._F = V, F
-        self._tree = igl.AABB()
-        self._tree.init(V, F)
-        # counters: calls, configurations, exact FCL distances (fallbacks), FCL contact tests
-        # of contact-only parts (collides), parts answered by exact point distances (refined)
-        self.stats = {"queries": 0, "configs": 0, "fallbacks": 0, "collides": 0, "refined": 0}
+        self._lo, self._hi = V.min(axis=0), V.max(axis=0)
+        t0 = time.perf_counter()
+        box, child, start, count, order = build_bvh(np.ascontiguousarray(V[F[:, 0]]), np.ascontiguousarray(V[F[:, 1]]),
+                                                    np.ascontiguousarray(V[F[:, 2]]), BVH_LEAF)
+        self._bvh = (box, child, start, count,
+                     np.ascontiguousarray(np.concatenate([V[F[order, 0]], V[F[order, 1]], V[F[order, 2]]], axis=1)))
+        self.bvh_seconds = time.perf_counter() - t0
+        self._tri0 = np.ascontiguousarray(np.concatenate([V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]], axis=1))
+        # counters: calls, configurations, FCL answers (fallbacks), FCL contact tests of
+        # contact-only parts (collides), parts answered by exact point distances (refined),
+        # parts answered by GJK below near (gjk) and GJK calls (hull vs one triangle)
+        self.stats = {"queries": 0, "configs": 0, "fallbacks": 0, "collides": 0, "refined": 0, "gjk": 0,
+                      "gjk_calls": 0, "proven_free": 0,
+                      "free_gjk_calls": 0}
 
     @property
     def n_points(self) -> int:
@@ -501,28 +580,26 @@ class BatchClearance:
     def close(self) -> None:
         """Nothing to release (the interface of SceneClearance)."""
 
-    # -- the grid estimate ----------------------------------------------------------------
-    def _tiles(self, N: int) -> dict:
-        """Per-owner constants for a batch of N (owner = n*U + u), cached per N."""
-        c = self._tile_cache.get(N)
-        if c is None:
-            c = {"co": np.tile(self._contact_only, N), "cap": np.tile(self._ucap, N), "near": np.tile(self._near, N)}
-            self._tile_cache[N] = c
-        return c
-
-    def _estimate(self, T12):
-        """Per owner (config n, part u, flattened as n*U+u; T12 (N*U, 12) its rotation and
-        translation into the field's voxel units): the estimate (N*U,), inf when nothing is
-        below the part's threshold; and per owner in [near, cap) its best `top_k` finest
-        points (world, by estimate; (N*U, top_k, 3)) with their count (N*U,)
-        (`sdfkernels.estimate`)."""
-        from seamgen.collision.sdfkernels import estimate
+    def _kernel(self, T12, Tw):
+        """`sdfkernels.clearances` on owners n*U+u: T12 (N*U, 12) the parts' rotations and
+        translations into the field's voxel units, Tw (N*U, 12) the same in the world."""
+        from seamgen.collision.sdfkernels import clearances
 
         f = self.field
         reps, rads, c0s, ccs, off, bound = self._klevels
-        return estimate(np.ascontiguousarray(T12), len(self._parts), self._kpart_f, self._kpart_i, reps, rads,
-                        c0s, ccs, off, bound, self._points, self._kfield, f.origin, self._lo, self._hi, f._base,
-                        f._vals, f._centre_vox, self.top_clusters, self.top_k, self.slack, self._width)
+        return clearances(T12, Tw, len(self._parts), self._kpart_f, self._kpart_i, reps, rads, c0s, ccs, off, bound,
+                          self._points, self._kff, self._kfi, f.origin, self._lo, self._hi, f._base, f._vals,
+                          f._centre_vox, self.top_clusters, self.beam, self.beam_alpha, self.top_k, self.slack,
+                          self.refine, self._hullv, self._hull_off, *self._bvh,
+                          self.refine if self.polish else -1.0, self.prove_free, self.far == "corners",
+                          f.nearest.ravel(), self._tri0, *self._nbr, self._scratch)
+
+    def point_distances(self, X):
+        """Exact distances (M,) of world points X (M, 3) to the body and their closest body
+        points (M, 3) (the kernel's AABB tree)."""
+        from seamgen.collision.nearkernels import point_distances
+
+        return point_distances(np.ascontiguousarray(np.asarray(X, float).reshape(-1, 3)), *self._bvh)
 
     # -- the query ------------------------------------------------------------------------
     def query(self, P) -> GroupClearance:
@@ -530,94 +607,33 @@ class BatchClearance:
         (`chain.link_poses`): distance (N, G), robot_point and body_point (N, G, 3)."""
         import fcl
 
-        P = np.asarray(P, float)
+        from seamgen.collision.sdfkernels import EXACT, NOZZLE, group_min, transforms
+
+        P = np.ascontiguousarray(P, dtype=float)
         N, U = P.shape[0], len(self._parts)
-        Tp = P[:, self._parent]
-        f = self.field
-        T12 = np.concatenate([Tp[..., :3, :3].reshape(N * U, 9) * (1.0 / f.voxel),
-                              (Tp[..., :3, 3].reshape(N * U, 3) - f.origin) * (1.0 / f.voxel)], axis=1)
-        est, cand, ncand = self._estimate(T12)
-        c = self._tiles(N)
-        d = np.full(N * U, np.inf)  # per owner: result distance (inf: nothing below its cap)
-        pr = np.full((N * U, 3), np.nan)
-        pb = np.full((N * U, 3), np.nan)
+        d, pr, pb, status, counts = self._kernel(*transforms(P, self._parent, self.field.voxel, self.field.origin))
         sc = self.scene
-        # exact FCL for the parts estimated nearer than `near`
-        co = self._co_list
-        for o in np.flatnonzero(est < c["near"]).tolist():
+        for o in np.flatnonzero(status).tolist():
             n, u = divmod(o, U)
             part = self._parts[u]
             T = P[n, part.parent]
-            if co[u]:
+            if status[o] == NOZZLE:
                 part.place(T)
                 if fcl.collide(part.convex, sc._body, sc._creq):
                     d[o] = 0.0
                 self.stats["collides"] += 1
-                continue
-            self.stats["fallbacks"] += 1
-            d[o], a, b = sc._exact(part, T, True)
-            if a is not None:
-                pr[o], pb[o] = a, b
-        self._finish(est, cand, ncand, d, pr, pb)
-        # a part estimated below its cap whose finest samples were all pruned (the field's
-        # slope can exceed 1 between cluster levels): the exact answer, rarely needed
-        for o in np.flatnonzero((est >= c["near"]) & (est < c["cap"]) & ~c["co"] & np.isinf(d)):
-            part = self._parts[o % U]
-            self.stats["fallbacks"] += 1
-            d[o], a, b = sc._exact(part, P[o // U, part.parent], True)
-            if a is not None:
-                pr[o], pb[o] = a, b
-        dist, rp, bp = self._groups(d.reshape(N, U), pr.reshape(N, U, 3), pb.reshape(N, U, 3))
-        self.stats["queries"] += 1
-        self.stats["configs"] += N
+            elif status[o] == EXACT:
+                self.stats["fallbacks"] += 1
+                d[o], a, b = sc._exact(part, T, True)
+                if a is not None:
+                    pr[o], pb[o] = a, b
+        dist, rp, bp = group_min(d, pr, pb, U, self._members, self._cap)
+        st = self.stats
+        st["queries"] += 1
+        st["configs"] += N
+        st["refined"] += int(counts[0])
+        st["gjk"] += int(counts[1])
+        st["gjk_calls"] += int(counts[2])
+        st["proven_free"] += int(counts[3])
+        st["free_gjk_calls"] += int(counts[4])
         return GroupClearance(dist, rp, bp)
-
-    def _finish(self, est, cand, ncand, d, pr, pb) -> None:
-        """Distances and points (in place, per owner) of the parts estimated in [near, cap)
-        (those with candidates): exact point distances of the `top_k` candidates below
-        `refine`, else the field at the best one."""
-        has = ncand > 0
-        ref = np.flatnonzero(has & (est < self.refine))
-        if ref.size:
-            k = np.arange(self.top_k)[None, :] < ncand[ref, None]
-            ro = np.repeat(ref, ncand[ref])
-            rx = cand[ref][k]
-            dr, C = self._exact_points(rx)
-            k = np.argsort(ro + np.minimum(dr, 0.999), kind="stable")
-            ro, dr, rx, C = ro[k], dr[k], rx[k], C[k]
-            s = np.flatnonzero(np.r_[True, ro[1:] != ro[:-1]])
-            w = ro[s]
-            d[w], pr[w], pb[w] = dr[s], rx[s], C[s]
-            self.stats["refined"] += len(w)
-        grid = np.flatnonzero(has & (est >= self.refine))
-        if grid.size:
-            gx = cand[grid, 0]
-            _, g = self.field.query(gx)
-            n = np.linalg.norm(g, axis=1, keepdims=True)
-            d[grid], pr[grid] = est[grid], gx
-            pb[grid] = gx - est[grid][:, None] * g / np.maximum(n, 1e-12)
-
-    def _exact_points(self, X: np.ndarray):
-        """Exact distances (M,) of world points X (M, 3) to the body and their closest body
-        points (M, 3): libigl's AABB tree, in chunks of `_IGL_CHUNK` points (libigl turns
-        to threads on larger calls, which costs more than it saves at this size)."""
-        d = np.empty(len(X))
-        C = np.empty((len(X), 3))
-        for a in range(0, len(X), _IGL_CHUNK):
-            d2, _, c = self._tree.squared_distance(self._V, self._F, np.ascontiguousarray(X[a:a + _IGL_CHUNK]))
-            d[a:a + _IGL_CHUNK], C[a:a + _IGL_CHUNK] = np.sqrt(np.maximum(d2, 0.0)), c
-        return d, C
-
-    def _groups(self, d, pr, pb):
-        """Per group the nearest of its parts: (N, G) distances (cap when none is below
-        it) and (N, G, 3) points (NaN then)."""
-        N = d.shape[0]
-        dd = np.where(self._member[None], d[:, None, :], np.inf)  # (N, G, U)
-        k = np.argmin(dd, axis=2)
-        dm = np.take_along_axis(dd, k[..., None], axis=2)[..., 0]
-        hit = dm < self._cap
-        rows = np.arange(N)[:, None]
-        dist = np.where(hit, dm, self._cap)
-        rp = np.where(hit[..., None], pr[rows, k], np.nan)
-        bp = np.where(hit[..., None], pb[rows, k], np.nan)
-        return dist, rp, bp
