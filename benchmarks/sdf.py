@@ -6,7 +6,7 @@ side by side in one run. Writes benchmarks/results/sdf.json and prints tables.
 
 1. Point-to-body distance candidates on the door_inner body (46,632 triangles), points up
    to 60 mm from the surface: libigl (exact), the compiled query's AABB tree (exact,
-   `sdfkernels.point_distances`), trimesh.proximity (exact), a cKDTree on dense surface
+   `nearkernels.point_distances`), trimesh.proximity (exact), a cKDTree on dense surface
    samples (approximate), the grid lookup; open3d / pysdf are not installed.
 2. Voxel size: build time, memory and trilinear error of door_inner's field per voxel.
 3. Per example cell: field build (cold) and cache load, memory, BatchClearance set-up,
@@ -16,7 +16,7 @@ side by side in one run. Writes benchmarks/results/sdf.json and prints tables.
    joint noise 0 / 0.02 / 0.05 / 0.1 rad. Then the states the batched env visits under
    random actions (64 envs, steps 10-210, the N = 64 queries): CPU time per configuration
    and the counters; with `--baseline REV` the BatchClearance of git revision REV
-   (seamgen/collision/sdf.py and sdfkernels.py as of REV) on the same states, interleaved.
+   (seamgen/collision/sdf.py and its kernel modules as of REV) on the same states, interleaved.
 4. A synthetic 50k-triangle door-scale panel: build time and memory.
 5. The numba kernels' compile time: the first query in a fresh interpreter with an empty
    numba cache (cold, as in a fresh clone) and with the cache written (warm).
