@@ -88,7 +88,7 @@ def stage_check(wc, outcome, run: Path, policy_dir=None) -> dict:
 
     t = time.perf_counter()
     try:
-        write_run(run, cell_to_yaml_dict(wc.cell), outcome.trajectory, outcome.metrics,
+        write_run(run, cell_to_yaml_dict(outcome.workcell.cell), outcome.trajectory, outcome.metrics,
                   extra_dirs={"policy": policy_dir} if policy_dir else None)
         res, _ = check_run(run)
     except Exception as e:  # noqa: BLE001 - a benchmark row records the fault and goes on

@@ -120,7 +120,7 @@ def check(wc, outcome, folder: Path, policy_dir: Path | None) -> dict:
 
     from seamgen.motion.assembly import MotionError
 
-    run = write_run(folder, cell_to_yaml_dict(wc.cell), outcome.trajectory, outcome.metrics,
+    run = write_run(folder, cell_to_yaml_dict(outcome.workcell.cell), outcome.trajectory, outcome.metrics,
                     extra_dirs={"policy": policy_dir} if policy_dir else None)
     t = time.perf_counter()
     try:

@@ -79,7 +79,7 @@ def main(argv: list[str]) -> int:
                       ppo=PPOConfig(n_envs=2, n_steps=256, batch_size=128, n_epochs=4))
     ckpt = checkpoint_dir(run, True, wc, cfg)  # OUT/.run.ckpt, as `seamgen learn --out OUT/run` uses
     result = learn(wc, cfg, ckpt)
-    write_run(run, cell_to_yaml_dict(wc.cell), result.trajectory, result.metrics,
+    write_run(run, cell_to_yaml_dict(result.workcell.cell), result.trajectory, result.metrics,
               extra_dirs={"policy": result.bundle_dir})
     shutil.rmtree(ckpt, ignore_errors=True)
     tr = result.train

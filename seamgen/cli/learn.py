@@ -8,6 +8,7 @@ from typing import Optional
 
 import typer
 
+from seamgen.cli.plan import ORDER_HELP, SeamOrder
 from seamgen.cli.show import LibraryDefault, err, exit_if_seams_failed, line, out, print_metrics
 
 
@@ -97,10 +98,12 @@ def learn(
                                       "starting from the generalist that fits the robot and tool"),
     budget_s: float = typer.Option(LibraryDefault("seamgen.rl.learn", "FINE_TUNE_BUDGET_S"), "--budget-s", min=1,
                                    help="Wall seconds of the fine-tune when the generalist's zero-shot run fails a gate"),
+    order: SeamOrder = typer.Option(SeamOrder.auto, "--order", help=ORDER_HELP),
 ):
     """Roll out the generalist policy that fits the robot and tool (zero-shot), fine-tune it
-    if a gate fails; or train (--from-scratch) or --load a policy; writes RUN/cell.yaml,
-    trajectory.npz, metrics.json and policy/."""
+    if a gate fails; or train (--from-scratch) or --load a policy; several seam files are
+    ordered by cycle time as by `seamgen plan`; writes RUN/cell.yaml, trajectory.npz,
+    metrics.json and policy/."""
     import shutil
 
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
@@ -148,9 +151,10 @@ def learn(
                               "its own settings)", markup=False, highlight=False, soft_wrap=True)
         result = run_learn(wc, cfg, ckpt, load=load, init_from=init_from, resume=resume, force=force,
                            progress=progress, tensorboard=tensorboard, generalist=generalist, budget_s=float(budget_s),
-                           note=lambda s: bar.console.print(s, markup=False, highlight=False, soft_wrap=True))
-    write_run(run, cell_to_yaml_dict(wc.cell), result.trajectory, result.metrics, extra_dirs={"policy": result.bundle_dir},
-              setup=wc.setup)
+                           note=lambda s: bar.console.print(s, markup=False, highlight=False, soft_wrap=True),
+                           order=order.value)
+    write_run(run, cell_to_yaml_dict(result.workcell.cell), result.trajectory, result.metrics,
+              extra_dirs={"policy": result.bundle_dir}, setup=wc.setup)
     if load is None:
         shutil.rmtree(ckpt, ignore_errors=True)
     print_metrics(result.metrics)

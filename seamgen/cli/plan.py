@@ -23,6 +23,10 @@ class SeamOrder(str, Enum):
     as_given = "as-given"
 
 
+ORDER_HELP = ("Seam order and directions by cycle time (several seam files): auto (exact up to 8, heuristic above), "
+              "exact, heuristic, or as-given (the file order)")  # plan's and learn's --order
+
+
 def plan(
     body: Optional[Path] = typer.Argument(None, help="Body mesh (STL/OBJ/PLY); default: the cell's body.mesh"),
     seam: Optional[Path] = typer.Argument(None, help="Seam CSV (x,y,z mm [,nx,ny,nz][,seam][,speed]); default: the cell's seams"),
@@ -30,9 +34,7 @@ def plan(
     planner: PlannerName = typer.Option(PlannerName.search, "--planner", help="Classical baseline"),
     robot: Optional[str] = typer.Option(None, "--robot", help="Built-in robot name or URDF path (overrides the cell)"),
     out_dir: Optional[Path] = typer.Option(None, "--out", help="Run folder (default: seamgen-runs/<time>-<planner>)"),
-    order: SeamOrder = typer.Option(SeamOrder.auto, "--order",
-                                    help="Seam order and directions by cycle time (several seam files): auto (exact up "
-                                         "to 8, heuristic above), exact, heuristic, or as-given (the file order)"),
+    order: SeamOrder = typer.Option(SeamOrder.auto, "--order", help=ORDER_HELP),
 ):
     """Plan the seams with a classical baseline; writes RUN/cell.yaml, trajectory.npz, metrics.json."""
     from seamgen.plan.stage import plan as run_plan

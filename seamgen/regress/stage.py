@@ -197,7 +197,7 @@ def regress_cell(cell_dir: Path, out: Path) -> CellResult:
         wc = load_workcell(None, None, cell_dir / runfolder.CELL)
         run = out / name
         res = learn(wc, TrainConfig(), out / f".{name}.ckpt", load=cell_dir / "policy")
-        runfolder.write_run(run, cell_to_yaml_dict(wc.cell), res.trajectory, res.metrics,
+        runfolder.write_run(run, cell_to_yaml_dict(res.workcell.cell), res.trajectory, res.metrics,
                             extra_dirs={"policy": res.bundle_dir})
         check, _ = check_run(run)
         exports, verifies = {}, {}

@@ -1,5 +1,8 @@
 """`seamgen learn` as a function: roll out a generalist zero-shot and fine-tune it, train a
-cell from scratch, or load a policy; then roll out and evaluate (docs/learn.md)."""
+cell from scratch, or load a policy; then roll out and evaluate (docs/learn.md). A cell with
+several `seams:` entries is then ordered as `seamgen plan` orders it (docs/order.md): the
+final policy is rolled out again on the reversed seams and plan.sequence.sequence_seams
+chooses the order and directions with the shortest cycle."""
 
 from __future__ import annotations
 
@@ -9,6 +12,7 @@ from pathlib import Path
 from typing import Callable
 
 from seamgen.errors import PolicyError
+from seamgen.plan.sequence import ORDERS
 from seamgen.rl.config import TrainConfig
 from seamgen.rl.env import SeamEnv, start_configs
 from seamgen.rl.rollout import sb3_policy
@@ -24,6 +28,7 @@ class LearnOutcome:
     trajectory: dict
     bundle_dir: Path  # the policy bundle to copy into RUN/policy
     train: dict
+    workcell: object = None  # the workcell with its seams in the chosen order (write its cell into the run)
 
     @property
     def ok(self) -> bool:
@@ -47,19 +52,25 @@ def checkpoint_dir(out: Path, explicit_out: bool, wc, cfg: TrainConfig) -> Path:
 
 def learn(wc, cfg: TrainConfig, ckpt_dir: Path, load=None, init_from=None, resume: bool = False,
           force: bool = False, progress: Progress | None = None, tensorboard=None, generalist: bool = False,
-          budget_s: float = FINE_TUNE_BUDGET_S, note: Callable[[str], None] = lambda s: None) -> LearnOutcome:
+          budget_s: float = FINE_TUNE_BUDGET_S, note: Callable[[str], None] = lambda s: None,
+          order: str = "auto") -> LearnOutcome:
     """`seamgen learn` as a function. load / init_from: paths of policy bundles or run
     folders. generalist (the CLI's default, without load / init_from / resume): first a
     zero-shot rollout of the generalist that fits the robot and tool, then, if a gate
     fails, a fine-tune from it bounded by budget_s wall seconds; no generalist fits: from
     scratch (`note` says why). The caller writes the run folder (with bundle_dir as
     policy/) and may then remove ckpt_dir. metrics["train"]["source"] is zero-shot,
-    fine-tune, scratch or load."""
+    fine-tune, scratch or load. order (plan.sequence.ORDERS): the seam order and directions
+    of a cell with several `seams:` entries, chosen as `seamgen plan` chooses them with the
+    final policy rolled out on the reversed seams ("as-given": the file order); the
+    outcome's `wc` has the seams in that order."""
     from seamgen.plan.common import check_reachable
     from seamgen.plan.stage import make_scene
     from seamgen.rl.bundle import check_inputs, load_bundle
     from seamgen.rl.generalist import check_generalist, find_generalist, is_generalist
 
+    if order not in ORDERS:
+        raise ValueError(f"unknown seam order {order!r} (one of {', '.join(ORDERS)})")
     bundle = load_bundle(load) if load is not None else None
     if bundle is not None:  # a policy that does not fit is refused before anything is built
         if is_generalist(bundle):
@@ -69,37 +80,39 @@ def learn(wc, cfg: TrainConfig, ckpt_dir: Path, load=None, init_from=None, resum
     check_reachable(wc)
     scene = make_scene(wc)
     if bundle is not None:
-        out, figures = _zero_shot(wc, scene, bundle)
+        out, figures, roll = _zero_shot(wc, scene, bundle)
         figures.update(source="load", loaded=str(bundle.path), timesteps=0 if is_generalist(bundle)
                        else figures.get("timesteps"))
-        return _outcome(out, figures, bundle.path)
+        return _outcome(wc, scene, out, roll, order, figures, bundle.path)
     if generalist and init_from is None and not resume:
         g, why = find_generalist(wc)
         if g is None:
             note(f"{why}: training from scratch")
         else:
-            out, figures = _zero_shot(wc, scene, g)
+            out, figures, roll = _zero_shot(wc, scene, g)
             if out.ok:
                 note(f"zero-shot: generalist {g.path.name!r} passed every gate without training")
-                return _outcome(out, {**figures, "source": "zero-shot", "timesteps": 0}, g.path)
+                return _outcome(wc, scene, out, roll, order, {**figures, "source": "zero-shot", "timesteps": 0},
+                                g.path)
             failed = [f"seam {s['id']}: {s['reason']}" for s in out.metrics["seams"] if not s["ok"]]
             note(f"zero-shot: generalist {g.path.name!r} failed ({'; '.join(failed) or 'gates'}); fine-tuning it "
                  f"for at most {budget_s:g} s")
             ft = TrainConfig.model_validate({**g.meta["config"], "timesteps": cfg.timesteps, "seed": cfg.seed,
                                              "eval_every": cfg.eval_every, "checkpoint_every": cfg.checkpoint_every})
-            out, figures, bundle_dir = _train_and_roll(wc, scene, ft, ckpt_dir, g, False, progress, tensorboard,
-                                                       budget_s)
+            out, figures, bundle_dir, roll = _train_and_roll(wc, scene, ft, ckpt_dir, g, False, progress,
+                                                             tensorboard, budget_s)
             figures.update(source="fine-tune", policy=_policy_ref(g), zero_shot_failed=failed)
-            return _outcome(out, figures, bundle_dir)
+            return _outcome(wc, scene, out, roll, order, figures, bundle_dir)
     init = None
     if init_from is not None:
         init = load_bundle(init_from)
         if init.meta["spec"]["action"] != cfg.env.action:
             raise PolicyError(f"--init-from policy uses the {init.meta['spec']['action']!r} action, this run "
                               f"{cfg.env.action!r}", init.path)
-    out, figures, bundle_dir = _train_and_roll(wc, scene, cfg, ckpt_dir, init, resume, progress, tensorboard, None)
+    out, figures, bundle_dir, roll = _train_and_roll(wc, scene, cfg, ckpt_dir, init, resume, progress, tensorboard,
+                                                     None)
     figures["source"] = "fine-tune" if init is not None else "scratch"
-    return _outcome(out, figures, bundle_dir)
+    return _outcome(wc, scene, out, roll, order, figures, bundle_dir)
 
 
 def _policy_ref(bundle) -> dict:
@@ -109,7 +122,8 @@ def _policy_ref(bundle) -> dict:
 
 
 def _zero_shot(wc, scene, bundle):
-    """Roll a finished policy out on the cell (no training): (RolloutOutcome, train figures)."""
+    """Roll a finished policy out on the cell (no training): (RolloutOutcome, train figures,
+    `_policy_legs` of the policy)."""
     from seamgen.rl.bundle import check_spaces, load_policy
     from seamgen.rl.rollout import rollout
 
@@ -118,8 +132,9 @@ def _zero_shot(wc, scene, bundle):
     env = SeamEnv(wc, starts, cfg.env, scene=scene)
     check_spaces(bundle, env)
     model, vecnorm = load_policy(bundle)
-    out = rollout(wc, env, scene, sb3_policy(model, vecnorm))
-    return out, {**bundle.meta.get("train", {}), "policy": _policy_ref(bundle)}
+    policy = sb3_policy(model, vecnorm)
+    out = rollout(wc, env, scene, policy)
+    return out, {**bundle.meta.get("train", {}), "policy": _policy_ref(bundle)}, _policy_legs(scene, cfg.env, policy)
 
 
 def _train_and_roll(wc, scene, cfg: TrainConfig, ckpt_dir: Path, init, resume: bool, progress, tensorboard,
@@ -134,15 +149,49 @@ def _train_and_roll(wc, scene, cfg: TrainConfig, ckpt_dir: Path, init, resume: b
     res = train(wc, scene, starts, cfg, ckpt_dir, resume=resume, init_from=init, progress=progress,
                 tensorboard=tensorboard, budget_s=budget_s)
     figures = res.figures()
+    # the bundle records the inputs of the cell as given (file order): `--load RUN` on that cell
     meta = make_meta(wc, env, cfg, starts, cfg.seed, figures)
     bundle_dir = save_bundle(Path(ckpt_dir) / "bundle", res.best_dir / MODEL, res.best_dir / VECNORM, meta)
-    out = rollout(wc, env, scene, sb3_policy(res.model, res.vecnorm))
-    return out, figures, bundle_dir
+    policy = sb3_policy(res.model, res.vecnorm)
+    out = rollout(wc, env, scene, policy)
+    return out, figures, bundle_dir, _policy_legs(scene, cfg.env, policy)
 
 
-def _outcome(out, figures: dict, bundle_dir: Path) -> LearnOutcome:
+def _policy_legs(scene, env_cfg, policy):
+    """plan_legs(wc) -> LegPlans for plan.sequence.sequence_seams: the policy rolled out on
+    every leg of wc (its own start configurations, an env with the same settings) as
+    rollout.rollout rolls it out; a leg where the policy stopped early has a reason."""
+    from seamgen.plan.common import LegPlan
+    from seamgen.rl.rollout import joint_path, run_episode
+    from seamgen.units import MM
+
+    def plan_legs(wc) -> list:
+        env = SeamEnv(wc, start_configs(wc, scene, env_cfg), env_cfg, scene=scene)
+        plans = []
+        for k, leg in enumerate(wc.legs):
+            ro = run_episode(env, policy, k)
+            why = f"policy stopped at s = {ro.s[-1] / MM:.0f} mm: {ro.failure}" if ro.failure else ""
+            plans.append(LegPlan(leg.id, joint_path(leg, ro), why))
+        return plans
+
+    return plan_legs
+
+
+def _outcome(wc, scene, out, plan_legs, order: str, figures: dict, bundle_dir: Path) -> LearnOutcome:
+    """The outcome of the final rollout `out`; with several `seams:` entries, in the order and
+    directions sequence_seams chooses (metrics and gates recomputed as plan.stage.plan does)."""
+    from seamgen.plan.evaluate import gates, metrics
+    from seamgen.plan.sequence import sequence_seams
     from seamgen.plan.stage import trajectory_arrays
 
-    m = dict(out.metrics)
+    reasons = {s["id"]: s["reason"] for s in out.metrics["seams"]}
+    wc, evals, reasons, program = sequence_seams(wc, scene, plan_legs, list(out.evals), reasons, order)
+    if program is None:  # one entry: nothing to order, the rollout's figures as they are
+        m, g = dict(out.metrics), out.gates
+    else:
+        m = metrics(wc, evals, out.metrics["planner"], reasons)
+        m["program"] = program
+        g = gates(wc, m)
+        m["gates"] = g
     m["train"] = figures
-    return LearnOutcome(m, out.gates, trajectory_arrays(out.evals), bundle_dir, figures)
+    return LearnOutcome(m, g, trajectory_arrays(evals), bundle_dir, figures, wc)
