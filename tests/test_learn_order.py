@@ -142,3 +142,8 @@ def test_a_reordered_per_cell_policy_loads_on_the_cell_as_given(monkeypatch, tmp
     assert code == 0, err
     m = _metrics(again)
     assert m["train"]["source"] == "load" and m["program"]["seam_order"] == order
+    # the run's own (reordered) cell lists the same seam files: the bundle fits it too
+    own = tmp_path / "own"
+    code, _, err = run_cli(["learn", "--cell", run / "cell.yaml", "--load", run, "--out", own])
+    assert code == 0, err
+    assert _metrics(own)["train"]["source"] == "load"

@@ -13,7 +13,12 @@ by every load path with a one-line error naming the command that converts it onc
 pickle; the command asks for the trust that needs).
 
 A bundle whose input hashes differ from the cell it is used on is stale: `check_inputs`
-refuses it with a message naming what changed (the CLI's --force overrides)."""
+refuses it with a message naming what changed (the CLI's --force overrides).
+
+The network is rebuilt two ways: `build_policy` is SB3's whole ActorCriticPolicy (critic,
+Adam: what training, resume and warm start continue), `load_policy` gives an `ActorPolicy`,
+the actor alone in plain torch with SB3's deterministic `predict` (`seamgen.rl.actor`) (a rollout imports neither
+SB3 nor the optimizer's torch._dynamo: ~1.1 s less on a zero-shot `seamgen learn`)."""
 
 from __future__ import annotations
 
@@ -80,7 +85,8 @@ def input_hashes(wc) -> dict[str, str]:
     settings["body"] = cell.body.model_dump(mode="json", include={"units", "xyz_mm", "rpy_deg"})
     return {
         "body": str(cell.body.sha256),
-        "seams": hashlib.sha256("|".join(str(s.sha256) for s in cell.seams).encode()).hexdigest(),
+        # sorted: a run's cell lists its seams in the order learn/plan chose, the same files
+        "seams": hashlib.sha256("|".join(sorted(str(s.sha256) for s in cell.seams)).encode()).hexdigest(),
         "robot": robot_hash(wc.robot.resolved_urdf),
         "cell": _sha(settings),
     }
@@ -432,16 +438,25 @@ def load_weights_into(policy, weights: tuple[dict, dict | None], where) -> None:
 
 
 def load_policy(bundle: Bundle):
-    """(policy, frozen observation normaliser) of a bundle, on the CPU: the network rebuilt
-    from meta.json, the weights loaded into it. Both have what `rollout.sb3_policy` calls
-    (`predict`, `normalize_obs`); no pickle is read."""
+    """(policy, frozen observation normaliser) of a bundle, on the CPU: an `ActorPolicy`
+    rebuilt from meta.json, its weights checked against the names and shapes the settings give
+    (the critic's and log_std too, though acting needs neither) and loaded. Neither SB3 nor an
+    optimizer: training code rebuilds SB3's policy with `build_policy` + `load_weights_into`.
+    Both have what `rollout.sb3_policy` calls (`predict`, `normalize_obs`); no pickle is read."""
+    from seamgen.rl.actor import build_actor, check_state, state_shapes
+
     spec, cfg = bundle.meta.get("spec", {}), bundle.meta.get("config", {})
     try:
-        policy = build_policy(spec["observation_shape"], spec["action_shape"], spec["action_low"], spec["action_high"],
-                              cfg["ppo"])
+        obs_shape, action_shape, ppo = spec["observation_shape"], spec["action_shape"], cfg["ppo"]
+        bounds = float(spec["action_low"]), float(spec["action_high"])
+        shapes = state_shapes(obs_shape, action_shape, ppo)
     except Exception as e:  # noqa: BLE001 - missing or malformed keys
         raise PolicyError(f"meta.json cannot rebuild the policy: {type(e).__name__}: {e}", bundle.path / META) from None
-    load_weights_into(policy, bundle.weights(), bundle.weights_path)
+    sd = bundle.weights()[0]
+    why = check_state(sd, shapes)
+    if why:
+        raise PolicyError(f"the weights do not fit the network rebuilt from the settings: {why}", bundle.weights_path)
+    policy = build_actor(obs_shape, action_shape, *bounds, ppo["net_arch"], sd)
     stats = bundle.obs_stats()
     if list(stats["obs_rms"]["mean"].shape) != list(spec["observation_shape"]):
         raise _corrupt(bundle.obsnorm_path, f"statistics of shape {list(stats['obs_rms']['mean'].shape)}, "
