@@ -205,10 +205,11 @@ def batch_env_rate(wc, scene, cfg, steps: int, n_envs: int) -> float:
     return len(A) * n_envs / (time.perf_counter() - t)
 
 
-def throughput(cfg, cells, steps: int, env_steps: int) -> dict:
-    """`--throughput`: SB3's ceiling (measured before each cell and after the last, the median counts),
-    then per cell the bare scalar env (today's reference, FCL features), the bare batched env
-    and PPO on the batched env, all with the default settings; torch threads 1 vs 2 on the
+def throughput(cfg, cells, steps: int, env_steps: int, repeats: int = 3) -> dict:
+    """`--throughput`: per cell the bare scalar env (today's reference, FCL features) and the
+    bare batched env, then `repeats` rounds of SB3's ceiling and PPO on the batched env of
+    every cell, interleaved (ceiling, cell 1, ceiling, cell 2, ...; one more ceiling at the
+    end), all with the default settings; the medians count. Torch threads 1 vs 2 on the
     ceiling and on door_inner."""
     from seamgen.plan.stage import make_scene
     from seamgen.rl.batch import BatchSeamEnv
@@ -224,27 +225,34 @@ def throughput(cfg, cells, steps: int, env_steps: int) -> dict:
                          scene=scenes[first])
     spaces = (probe.observation_space, probe.action_space)
     sb3_ceiling(cfg, *spaces, 4096)  # warm-up: torch's and SB3's first-use costs are not SB3's rate
-    ceilings = []
-    out = {"config": cfg.model_dump(mode="json"), "cells": {}}
+    out = {"config": cfg.model_dump(mode="json"), "repeats": repeats, "cells": {}}
+    venvs = {}
     for name in cells:
-        ceilings.append(sb3_ceiling(cfg, *spaces, steps))
-        print(f"ceiling: {ceilings[-1]}", flush=True)
         wc, scene = wcs[name], scenes[name]
         row = {"scalar_env_steps_per_s": round(bare_env_rate(wc, scene, scalar_cfg, env_steps // 3), 1),
                "env_steps_per_s": round(batch_env_rate(wc, scene, cfg, env_steps, cfg.ppo.n_envs), 1)}
         row["env_speedup"] = round(row["env_steps_per_s"] / row["scalar_env_steps_per_s"], 2)
-        venv = BatchSeamEnv(wc, start_configs(wc, scene, cfg.env), cfg.ppo.n_envs, cfg.env, scene=scene)
-        row["ppo"] = ppo_rate(cfg, venv, steps)
-        row["ppo_steps_per_s"] = row["ppo"]["steps_per_s"]
+        row["ppo_runs"] = []
         out["cells"][name] = row
+        venvs[name] = BatchSeamEnv(wc, start_configs(wc, scene, cfg.env), cfg.ppo.n_envs, cfg.env, scene=scene)
         print(f"{name}: {row}", flush=True)
+    ceilings = []
+    for _ in range(repeats):
+        for name in cells:
+            ceilings.append(sb3_ceiling(cfg, *spaces, steps))
+            print(f"ceiling: {ceilings[-1]}", flush=True)
+            out["cells"][name]["ppo_runs"].append(ppo_rate(cfg, venvs[name], steps))
+            print(f"{name} ppo: {out['cells'][name]['ppo_runs'][-1]}", flush=True)
     ceilings.append(sb3_ceiling(cfg, *spaces, steps))
     print(f"ceiling: {ceilings[-1]}", flush=True)
     ceiling = float(np.median([c["steps_per_s"] for c in ceilings]))
     out["ceiling"] = {"ppo_steps_per_s": round(ceiling, 1), "runs": ceilings,
-                      "note": "median of runs before each cell and after the last (after a warm-up run)"}
+                      "note": "median of the runs interleaved with the cells' PPO runs (after a warm-up run)"}
     for row in out["cells"].values():
+        rates = [r["steps_per_s"] for r in row["ppo_runs"]]
+        row["ppo_steps_per_s"] = round(float(np.median(rates)), 1)
         row["share_of_ceiling"] = round(row["ppo_steps_per_s"] / ceiling, 3)
+        row["share_of_ceiling_runs"] = [round(r / ceiling, 3) for r in rates]
     threads = {}
     for n in (1, 2):
         tcfg = TrainConfig.model_validate({**cfg.model_dump(), "torch_threads": n})
@@ -259,11 +267,13 @@ def throughput(cfg, cells, steps: int, env_steps: int) -> dict:
 
 def throughput_table(r: dict) -> str:
     c = r["ceiling"]["ppo_steps_per_s"]
-    rows = ["| cell | scalar env steps/s (FCL, today) | batched env steps/s | env speed-up | PPO steps/s | share of ceiling |",
-            "|---|---|---|---|---|---|"]
+    rows = ["| cell | scalar env steps/s (FCL, today) | batched env steps/s | env speed-up | PPO steps/s | share of ceiling "
+            "(runs) |", "|---|---|---|---|---|---|"]
     for name, row in r["cells"].items():
+        runs = row.get("share_of_ceiling_runs") or [row["share_of_ceiling"]]
         rows.append(f"| {name} | {row['scalar_env_steps_per_s']:.0f} | {row['env_steps_per_s']:.0f} | "
-                    f"{row['env_speedup']:.1f}× | {row['ppo_steps_per_s']:.0f} | {100 * row['share_of_ceiling']:.0f} % |")
+                    f"{row['env_speedup']:.1f}× | {row['ppo_steps_per_s']:.0f} | {100 * row['share_of_ceiling']:.0f} % "
+                    f"({', '.join(f'{100 * x:.0f}' for x in runs)}) |")
     rows.append(f"| SB3 ceiling (trivial batched env, same spaces and settings) | | | | {c:.0f} | 100 % |")
     t = r.get("torch_threads", {})
     if t:
