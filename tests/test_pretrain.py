@@ -221,3 +221,28 @@ def test_bad_pretrain_options_are_one_line_exit_2(tmp_path, args, what):
     lines = [x for x in err.strip().splitlines() if x.strip()]
     assert len(lines) == 1 and what in lines[0] and "Traceback" not in err, err
     assert not (tmp_path / "p").exists()
+
+
+def test_until_gate_stops_the_training_at_the_first_passing_best_evaluation(tmp_path):
+    """A fine-tune trains only until its best evaluation passes the env-side gate
+    (`train(..., until_gate=True)`, what learn's fine-tune uses, bounded by its wall budget
+    otherwise). On the plate the untrained residual tracker passes at step 0: with
+    until_gate the run stops in its first rollout, without it the same run uses its steps."""
+    from seamgen.plan.stage import make_scene
+    from seamgen.rl.config import TrainConfig
+    from seamgen.rl.env import start_configs
+    from seamgen.rl.rollout import passes
+    from seamgen.rl.train import train
+    from seamgen.workcell import load_workcell
+
+    wc = load_workcell(None, None, _plate(tmp_path / "c"))
+    scene = make_scene(wc)
+    cfg = TrainConfig.model_validate({"timesteps": 2048, "eval_every": 512, "checkpoint_every": 2048,
+                                      "ppo": {"n_envs": 4, "n_steps": 128, "batch_size": 128, "n_epochs": 1}})
+    starts = start_configs(wc, scene, cfg.env)
+    stop = train(wc, scene, starts, cfg, tmp_path / "a", until_gate=True)
+    full = train(wc, scene, starts, cfg, tmp_path / "b")
+    assert passes(stop.history[0], wc.cell.process) and stop.best["step"] == 0
+    assert stop.stopped_at_gate and stop.timesteps <= cfg.ppo.n_envs * cfg.ppo.n_steps
+    assert stop.figures()["stopped_at_gate"] is True
+    assert not full.stopped_at_gate and full.timesteps >= cfg.timesteps and "stopped_at_gate" not in full.figures()

@@ -19,6 +19,7 @@ from seamgen.rl.rollout import sb3_policy
 from seamgen.rl.train import MODEL, VECNORM, Progress, train
 
 FINE_TUNE_BUDGET_S = 60.0  # wall seconds of a fine-tune from a generalist (seamgen learn --budget-s)
+FINE_TUNE_STEPS_PER_S = 20_000  # above what 2 cores train (~4-7k steps/s): the wall budget binds first
 
 
 @dataclass
@@ -97,10 +98,13 @@ def learn(wc, cfg: TrainConfig, ckpt_dir: Path, load=None, init_from=None, resum
             failed = [f"seam {s['id']}: {s['reason']}" for s in out.metrics["seams"] if not s["ok"]]
             note(f"zero-shot: generalist {g.path.name!r} failed ({'; '.join(failed) or 'gates'}); fine-tuning it "
                  f"for at most {budget_s:g} s")
-            ft = TrainConfig.model_validate({**g.meta["config"], "timesteps": cfg.timesteps, "seed": cfg.seed,
+            # the wall budget bounds it, not a step count: it stops at the first evaluation that
+            # passes the gate (until_gate) or at budget_s, whichever comes first
+            steps = max(cfg.timesteps, int(budget_s * FINE_TUNE_STEPS_PER_S))
+            ft = TrainConfig.model_validate({**g.meta["config"], "timesteps": steps, "seed": cfg.seed,
                                              "eval_every": cfg.eval_every, "checkpoint_every": cfg.checkpoint_every})
             out, figures, bundle_dir, roll = _train_and_roll(wc, scene, ft, ckpt_dir, g, False, progress,
-                                                             tensorboard, budget_s)
+                                                             tensorboard, budget_s, until_gate=True)
             figures.update(source="fine-tune", policy=_policy_ref(g), zero_shot_failed=failed)
             return _outcome(wc, scene, out, roll, order, figures, bundle_dir)
     init = None
@@ -138,7 +142,7 @@ def _zero_shot(wc, scene, bundle):
 
 
 def _train_and_roll(wc, scene, cfg: TrainConfig, ckpt_dir: Path, init, resume: bool, progress, tensorboard,
-                    budget_s: float | None):
+                    budget_s: float | None, until_gate: bool = False):
     from seamgen.rl.bundle import check_spaces, make_meta, save_bundle
     from seamgen.rl.rollout import rollout
 
@@ -147,7 +151,7 @@ def _train_and_roll(wc, scene, cfg: TrainConfig, ckpt_dir: Path, init, resume: b
     if init is not None:
         check_spaces(init, env)
     res = train(wc, scene, starts, cfg, ckpt_dir, resume=resume, init_from=init, progress=progress,
-                tensorboard=tensorboard, budget_s=budget_s)
+                tensorboard=tensorboard, budget_s=budget_s, until_gate=until_gate)
     figures = res.figures()
     # the bundle records the inputs of the cell as given (file order): `--load RUN` on that cell
     meta = make_meta(wc, env, cfg, starts, cfg.seed, figures)

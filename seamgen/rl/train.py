@@ -31,7 +31,7 @@ from seamgen.files import atomic_write_json, staged_dir
 from seamgen.rl.bundle import LEGACY_MODEL, LEGACY_VECNORM, OBSNORM, WEIGHTS
 from seamgen.rl.config import TrainConfig
 from seamgen.rl.env import SeamEnv
-from seamgen.rl.rollout import batch_eval, quick_eval, sb3_batch_policy, sb3_policy
+from seamgen.rl.rollout import batch_eval, passes, quick_eval, sb3_batch_policy, sb3_policy
 
 LAST, BEST, STATE = "last", "best", "state.json"
 MODEL, VECNORM = WEIGHTS, OBSNORM  # the file names of a checkpoint (those of a bundle)
@@ -58,6 +58,7 @@ class TrainResult:
     clip: Optional[dict] = None  # the clip range's mode, target and history (seamgen.rl.aclip.clip_summary)
     budget_s: Optional[float] = None  # the wall budget it ran under, if any
     stopped_at_budget: bool = False
+    stopped_at_gate: bool = False  # until_gate: stopped at the first evaluation that passed the gate
 
     def figures(self) -> dict:
         """The `train` block of metrics.json and meta.json."""
@@ -68,6 +69,7 @@ class TrainResult:
                 **({"clip": self.clip} if self.clip is not None else {}),
                 **({"budget_s": self.budget_s, "stopped_at_budget": self.stopped_at_budget}
                    if self.budget_s is not None else {}),
+                **({"stopped_at_gate": True} if self.stopped_at_gate else {}),
                 "curve": [[h["step"], round(h["return"], 3), round(h["tracking_mean_mm"], 5), round(h["min_clearance_mm"], 2)]
                           for h in self.history]}
 
@@ -198,6 +200,8 @@ def _callback(trainer: "_Trainer"):
                 trainer.checkpoint(self.model)
 
         def _on_step(self) -> bool:
+            if trainer.stopped_at_gate:
+                return False  # until_gate: the best checkpoint passes the gate, nothing left to learn
             if trainer.budget_s is not None and trainer.wall() >= trainer.budget_s:
                 trainer.stopped_at_budget = True
                 return False  # the wall budget (a fine-tune's): the training ends with an evaluation
@@ -227,10 +231,11 @@ def _callback(trainer: "_Trainer"):
 
 class _Trainer:
     def __init__(self, cfg: TrainConfig, ckpt_dir: Path, eval_env, vecnorm, progress: Progress | None,
-                 on_eval: EvalHook | None = None, budget_s: float | None = None):
+                 on_eval: EvalHook | None = None, budget_s: float | None = None, gate=None):
         self.cfg, self.ckpt_dir, self.eval_env, self.vecnorm = cfg, ckpt_dir, eval_env, vecnorm
         self.progress, self.on_eval = progress, on_eval
         self.budget_s, self.stopped_at_budget = budget_s, False
+        self.gate, self.stopped_at_gate = gate, False  # gate: the cell's process settings (until_gate)
         self.history: list[dict] = []
         self.best: dict = {}
         self.last_eval = self.last_ckpt = self.last_report = 0
@@ -259,6 +264,7 @@ class _Trainer:
         if not self.best or rec["return"] > self.best["return"] + 1e-9:
             save_checkpoint(self.ckpt_dir / BEST, model, self.vecnorm)
             self.best = rec
+            self.stopped_at_gate = self.gate is not None and passes(rec, self.gate)
         self.status = (f"eval: track {rec['tracking_mean_mm']:.3f}/{rec['tracking_max_mm']:.3f} mm, "
                        f"axis {rec['axis_max_deg']:.2f}°, clear {rec['min_clearance_mm']:.1f} mm"
                        + ("" if rec["complete"] else f", {'/'.join(rec['failures'])}"))
@@ -285,11 +291,13 @@ class _Trainer:
 
 def train(wc, scene, starts, cfg: TrainConfig, ckpt_dir: Path, resume: bool = False, init_from=None,
           progress: Progress | None = None, tensorboard: str | Path | None = None,
-          on_eval: EvalHook | None = None, budget_s: float | None = None) -> TrainResult:
+          on_eval: EvalHook | None = None, budget_s: float | None = None, until_gate: bool = False) -> TrainResult:
     """Train PPO on the workcell's legs. resume: continue from ckpt_dir's last checkpoint
     (its settings win); init_from: a Bundle whose weights and observation statistics
     start this run (brown-field warm start); on_eval: see EvalHook; budget_s: stop once the
-    training wall (evaluations included, set-up not) reaches it, whatever the steps left."""
+    training wall (evaluations included, set-up not) reaches it, whatever the steps left;
+    until_gate: stop at the first evaluation that is the best so far and passes the env-side
+    gate (rollout.passes on the cell's process tolerances) - a fine-tune needs no more."""
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecNormalize
@@ -347,7 +355,8 @@ def train(wc, scene, starts, cfg: TrainConfig, ckpt_dir: Path, resume: bool = Fa
             except Exception as e:
                 raise PolicyError(f"cannot warm-start from this policy: {type(e).__name__}: "
                                   f"{str(e).splitlines()[0] if str(e) else ''}", init_from.path) from None
-    trainer = _Trainer(cfg, ckpt_dir, eval_env, vecnorm, progress, on_eval, budget_s)
+    trainer = _Trainer(cfg, ckpt_dir, eval_env, vecnorm, progress, on_eval, budget_s,
+                       wc.cell.process if until_gate else None)
     resumed_from = None
     if state is not None:
         trainer.history, trainer.best = state["history"], state["best"]
@@ -366,7 +375,7 @@ def train(wc, scene, starts, cfg: TrainConfig, ckpt_dir: Path, resume: bool = Fa
     return TrainResult(best_model, best_vecnorm, ckpt_dir / BEST, int(model.num_timesteps), trainer.wall(),
                        steps / session if session > 0 else 0.0, trainer.best, trainer.history, resumed_from,
                        str(init_from.path) if init_from is not None else None, clip, budget_s,
-                       trainer.stopped_at_budget)
+                       trainer.stopped_at_budget, trainer.stopped_at_gate)
 
 
 def load_checkpoint_policy(folder: Path, model, cfg: TrainConfig):
