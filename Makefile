@@ -37,7 +37,7 @@ demo: $(STAMP)
 	@echo "  PPO run (warm-started from $(DOOR)/policy): $(RUNS)/demo-door-ppo"
 	@echo "  classical baselines:                       $(RUNS)/demo-door-naive, $(RUNS)/demo-door-search"
 	@echo "  KRL program:  $(RUNS)/demo-door-ppo/programs/krl/  (verify: verify.json)"
-	@echo "  report:       file://$(CURDIR)/$(RUNS)/demo-door-ppo/report.html  (PPO vs naive vs search)"
+	@echo "  report:       file://$(abspath $(RUNS))/demo-door-ppo/report.html  (PPO vs naive vs search)"
 
 test: $(STAMP) browser
 	$(BIN)/python -m pytest
