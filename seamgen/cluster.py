@@ -113,14 +113,21 @@ def fan_out(fn: Callable[[T], R], items: Iterable[T], address: str, max_retries:
         try:
             return ray.get(refs)
         except ray.exceptions.RayTaskError as e:  # fn raised: the same exception here
-            for r in refs:
-                ray.cancel(r)
+            _cancel_pending(ray, refs)
             cause = e.cause if isinstance(e.cause, BaseException) else None
             if cause is None:
                 raise
             raise cause from None
         except ray.exceptions.RayError as e:  # workers or nodes died more often than max_retries
-            for r in refs:
-                ray.cancel(r)
+            _cancel_pending(ray, refs)
             raise ClusterError(f"a task failed {max_retries + 1} times ({type(e).__name__}): "
                                f"{_one_line(e)}") from None
+
+
+def _cancel_pending(ray, refs) -> None:
+    """Cancel the tasks that have not finished. Only those: cancelling a task that already
+    finished or failed can abort the driver inside Ray ("Check failed: ... Tried to complete
+    task that was not pending", seen on CI after a task raised)."""
+    _, pending = ray.wait(refs, num_returns=len(refs), timeout=0)
+    for r in pending:
+        ray.cancel(r)
