@@ -64,7 +64,7 @@ def learn(wc, cfg: TrainConfig, ckpt_dir: Path, load=None, init_from=None, resum
     fine-tune, scratch or load. order (plan.sequence.ORDERS): the seam order and directions
     of a cell with several `seams:` entries, chosen as `seamgen plan` chooses them with the
     final policy rolled out on the reversed seams ("as-given": the file order); the
-    outcome's `wc` has the seams in that order."""
+    outcome's `workcell` has the seams in that order."""
     from seamgen.plan.common import check_reachable
     from seamgen.plan.stage import make_scene
     from seamgen.rl.bundle import check_inputs, load_bundle
@@ -166,16 +166,14 @@ def _policy_legs(scene, env_cfg, policy):
     every leg of wc (its own start configurations, an env with the same settings) as
     rollout.rollout rolls it out; a leg where the policy stopped early has a reason."""
     from seamgen.plan.common import LegPlan
-    from seamgen.rl.rollout import joint_path, run_episode
-    from seamgen.units import MM
+    from seamgen.rl.rollout import joint_path, run_episode, stop_reason
 
     def plan_legs(wc) -> list:
         env = SeamEnv(wc, start_configs(wc, scene, env_cfg), env_cfg, scene=scene)
         plans = []
         for k, leg in enumerate(wc.legs):
             ro = run_episode(env, policy, k)
-            why = f"policy stopped at s = {ro.s[-1] / MM:.0f} mm: {ro.failure}" if ro.failure else ""
-            plans.append(LegPlan(leg.id, joint_path(leg, ro), why))
+            plans.append(LegPlan(leg.id, joint_path(leg, ro), stop_reason(ro)))
         return plans
 
     return plan_legs

@@ -160,6 +160,11 @@ class RolloutOutcome:
         return all(self.gates.values())
 
 
+def stop_reason(ro) -> str:
+    """Why an episode stopped before the seam end ("" when it reached it)."""
+    return f"policy stopped at s = {ro.s[-1] / MM:.0f} mm: {ro.failure}" if ro.failure else ""
+
+
 def rollout(wc, env, scene, policy, planner: str = "ppo") -> RolloutOutcome:
     """Roll the policy out on every leg of the workcell, evaluate each joint path exactly
     (FCL clearance, self-collision, limits, wrist) and build the contract metrics."""
@@ -169,8 +174,7 @@ def rollout(wc, env, scene, policy, planner: str = "ppo") -> RolloutOutcome:
         ros.append(ro)
         ev = evaluate_leg(wc, scene, leg, joint_path(leg, ro))
         fail = first_failure(ev, wc)
-        why = f"policy stopped at s = {ro.s[-1] / MM:.0f} mm: {ro.failure}" if ro.failure else ""
-        reasons[leg.id] = why or (fail[1] if fail else "")
+        reasons[leg.id] = stop_reason(ro) or (fail[1] if fail else "")
         evals.append(ev)
     m = metrics(wc, evals, planner, reasons)
     g = gates(wc, m)
