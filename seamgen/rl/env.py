@@ -227,15 +227,28 @@ def start_configs(wc, scene, cfg: EnvConfig = EnvConfig()) -> list[Start]:
         if not ok.any():
             ok = margin >= 0
         Q, K = Q[ok], K[ok]
-        clear = np.asarray(scene.clearance_batch(Q)[0]) if len(Q) else np.zeros(0)
         if len(Q) == 0:
             out.append(Start(chain.ik(T0, wc.home, iters=500).q, 0.0))
             continue
-        cost = np.sum(((Q - wc.home) / chain.robot.velocity) ** 2, axis=1)
-        good = clear >= cfg.start_clearance_mm * MM
-        i = int(np.argmin(np.where(good, cost, np.inf))) if good.any() else int(np.argmax(clear))
+        i = _nearest_clear(scene, Q, np.sum(((Q - wc.home) / chain.robot.velocity) ** 2, axis=1),
+                           cfg.start_clearance_mm * MM)
         out.append(Start(Q[i].copy(), float(spins[K[i]])))
     return out
+
+
+def _nearest_clear(scene, Q: np.ndarray, cost: np.ndarray, clearance: float, chunk: int = 8) -> int:
+    """Index of the cheapest configuration of Q at least `clearance` clear (FCL, arm + gun),
+    else of the clearest one. Clearances are computed in order of cost, `chunk` at a time,
+    until one is clear: the answer of computing them all, at a fraction of the FCL calls."""
+    order = np.argsort(cost, kind="stable")
+    clear = np.full(len(Q), -np.inf)
+    for a in range(0, len(order), chunk):
+        idx = order[a:a + chunk]
+        clear[idx] = np.asarray(scene.clearance_batch(Q[idx])[0])
+        good = idx[clear[idx] >= clearance]
+        if len(good):
+            return int(good[0])
+    return int(np.argmax(clear))
 
 
 class SeamEnv(gym.Env):

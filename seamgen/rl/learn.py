@@ -20,6 +20,10 @@ from seamgen.rl.train import MODEL, VECNORM, Progress, train
 
 FINE_TUNE_BUDGET_S = 60.0  # wall seconds of a fine-tune from a generalist (seamgen learn --budget-s)
 FINE_TUNE_STEPS_PER_S = 20_000  # above what 2 cores train (~4-7k steps/s): the wall budget binds first
+# the clearance features of a generalist's zero-shot rollout: FCL's exact distances (~2 ms a
+# step) instead of the body's distance field, which takes 2-7 s to build on a body never seen
+# and pays off only for training's batches (docs/learn.md "Zero-shot")
+ZERO_SHOT_CLEARANCE = "fcl"
 
 
 @dataclass
@@ -131,14 +135,18 @@ def _zero_shot(wc, scene, bundle):
     from seamgen.rl.bundle import check_spaces, load_policy
     from seamgen.rl.rollout import rollout
 
-    cfg = TrainConfig.model_validate(bundle.meta["config"])
-    starts = start_configs(wc, scene, cfg.env)
-    env = SeamEnv(wc, starts, cfg.env, scene=scene)
+    from seamgen.rl.generalist import is_generalist
+
+    env_cfg = TrainConfig.model_validate(bundle.meta["config"]).env
+    if is_generalist(bundle):  # a body it never saw: FCL's exact clearance, no distance field to build
+        env_cfg = env_cfg.model_copy(update={"clearance_backend": ZERO_SHOT_CLEARANCE})
+    starts = start_configs(wc, scene, env_cfg)
+    env = SeamEnv(wc, starts, env_cfg, scene=scene)
     check_spaces(bundle, env)
     model, vecnorm = load_policy(bundle)
     policy = sb3_policy(model, vecnorm)
     out = rollout(wc, env, scene, policy)
-    return out, {**bundle.meta.get("train", {}), "policy": _policy_ref(bundle)}, _policy_legs(scene, cfg.env, policy)
+    return out, {**bundle.meta.get("train", {}), "policy": _policy_ref(bundle)}, _policy_legs(scene, env_cfg, policy)
 
 
 def _train_and_roll(wc, scene, cfg: TrainConfig, ckpt_dir: Path, init, resume: bool, progress, tensorboard,
