@@ -25,7 +25,8 @@ def check_reachable(wc) -> None:
         for i in sorted({0, len(leg.s) // 2, len(leg.s) - 1}):
             T = leg.frames[i]
             S = chain.seeds(T)
-            r = chain.ik(np.broadcast_to(T, (len(S), 4, 4)), S, iters=150, tol_pos=1e-5, tol_rot=1e-4, free_axis=True)
+            r = chain.ik(np.broadcast_to(T, (len(S), 4, 4)), S, iters=150, tol_pos=1e-5, tol_rot=1e-4, free_axis=True,
+                         until_any=True)
             if not r.ok.any():
                 d = float(np.linalg.norm(T[:3, 3] - chain.base[:3, 3]))
                 raise UnreachableError(

@@ -96,10 +96,11 @@ class Chain:
 
     # -- inverse kinematics -------------------------------------------------------------
     def ik(self, target, seed, iters: int = 100, tol_pos: float = 1e-6, tol_rot: float = 1e-6,
-           max_step: float = 0.35, free_axis: bool = False) -> IKResult:
+           max_step: float = 0.35, free_axis: bool = False, until_any: bool = False) -> IKResult:
         """Damped least squares from `seed` (..., n) towards `target` (..., 4, 4), clamped to
         the joint limits. With free_axis=True only the TCP z axis is matched (rotation about
-        the nozzle axis left free, 5-D task)."""
+        the nozzle axis left free, 5-D task). until_any: stop as soon as one solve has
+        converged (the others keep their last iterate): "is there a solution"."""
         target = np.asarray(target, float)
         q = np.array(np.broadcast_to(seed, target.shape[:-2] + (self.n,)), dtype=float).reshape(-1, self.n)
         Tt = target.reshape(-1, 4, 4)
@@ -129,7 +130,7 @@ class Chain:
             done = (pe < tol_pos) & (re < tol_rot)
             active[idx[done]] = False
             go = ~done
-            if not np.any(go) or it == iters:
+            if not np.any(go) or it == iters or (until_any and np.any(done)):
                 break
             idx, J, e, qa = idx[go], J[go], e[go], qa[go]
             if free_axis:  # remove the component along the TCP z axis from the task
