@@ -15,6 +15,8 @@ Methods, each timed from the loaded workcell (scene, start configurations and, f
   fine-tune  `learn(..., generalist=True)`: what `seamgen learn` does by default — the
              zero-shot run, and if a gate fails a fine-tune from G within --budget-s
   scratch    `learn(...)`: per-task PPO from scratch, the default budget (TrainConfig())
+  scratch-joint, scratch-cartesian  the same with `--action joint` / `cartesian` (not run
+             unless asked for: the residual / joint / cartesian comparison on the tasks)
   search     `plan(wc, "search")`
   naive      `plan(wc, "naive")`
 Per method: the path gates (`ok`), the timed program (`check_run`, unless --no-check), the
@@ -39,6 +41,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
 CELLS = ("door_inner", "wheel_arch", "roof_ditch")
 METHODS = ("zero-shot", "fine-tune", "scratch", "search", "naive")
+ACTIONS = {"scratch-joint": "joint", "scratch-cartesian": "cartesian"}  # per-task PPO with another action
 
 
 def items(per_family: int, cells: list[str], families: list[str] | None = None) -> tuple[list[dict], list[str]]:
@@ -80,9 +83,13 @@ def run_item(job: dict) -> dict:
                     out, policy_dir, train = res, None, None
                 else:
                     kw = {"zero-shot": {"load": g.path if g else None}, "fine-tune": {"generalist": True,
-                                                                                       "budget_s": job["budget_s"]},
-                          "scratch": {}}[m]
-                    res = learn(wc, TrainConfig(), folder / f"ckpt-{m}", **kw)
+                                                                                       "budget_s": job["budget_s"]}
+                          }.get(m, {})
+                    cfg = TrainConfig()
+                    if m in ACTIONS:
+                        cfg = TrainConfig.model_validate({**cfg.model_dump(), "env": {**cfg.env.model_dump(),
+                                                                                       "action": ACTIONS[m]}})
+                    res = learn(wc, cfg, folder / f"ckpt-{m}", **kw)
                     out, policy_dir, train = res, res.bundle_dir, res.train
             except Exception as e:  # noqa: BLE001 - a method that cannot run on this task is a failure of it
                 row[m] = {"ok": False, "error": f"{type(e).__name__}: {e}", "wall_s": round(time.perf_counter() - t, 2)}
@@ -148,7 +155,7 @@ def main() -> None:
     ap.add_argument("--per-family", type=int, default=10, help="test-split tasks per family")
     ap.add_argument("--cells", nargs="*", default=list(CELLS))
     ap.add_argument("--families", nargs="*", default=None, help="task families (default: all)")
-    ap.add_argument("--methods", nargs="*", default=list(METHODS), choices=METHODS)
+    ap.add_argument("--methods", nargs="*", default=list(METHODS), choices=METHODS + tuple(ACTIONS))
     ap.add_argument("--policies", type=Path, default=None, help="folder of generalists (default: the shipped ones)")
     ap.add_argument("--budget-s", type=float, default=60.0, help="fine-tune wall budget")
     ap.add_argument("--no-check", action="store_true", help="skip the timed program check")

@@ -1,8 +1,9 @@
 """The acting policy of a bundle (seamgen.rl.bundle.load_policy -> ActorPolicy): the actor
-alone in plain torch gives bit for bit the actions of SB3's rebuilt ActorCriticPolicy
-(`build_policy` + `load_weights_into`, what training uses) on every shipped bundle, one row
-at a time and batched; loading it imports neither stable_baselines3 nor torch._dynamo; the
-weights are checked against what meta.json describes."""
+alone in numpy gives the actions of SB3's rebuilt ActorCriticPolicy (`build_policy` +
+`load_weights_into`, what training uses) to float32 round-off (ACT_TOL) on every shipped
+bundle, one row at a time and batched, and the same actions for a row whatever the batch;
+loading it imports neither torch nor stable_baselines3; the weights are checked against what
+meta.json describes."""
 
 from __future__ import annotations
 
@@ -18,6 +19,7 @@ import torch
 
 from conftest import ROOT
 
+ACT_TOL = 1e-6  # numpy's float32 products sum in another order than torch's (measured: <= 2.4e-7)
 SHIPPED = sorted(p.parent for p in [*ROOT.glob("seamgen/policies/*/meta.json"), *ROOT.glob("cells/*/policy/meta.json")])
 
 
@@ -51,7 +53,7 @@ def test_there_are_shipped_bundles():
 
 @pytest.mark.parametrize("path", SHIPPED, ids=[p.relative_to(ROOT).as_posix() for p in SHIPPED])
 @pytest.mark.parametrize("threads", [1, None])
-def test_actions_are_bit_identical_to_sb3(path, threads):
+def test_actions_are_those_of_sb3(path, threads):
     from seamgen.rl.rollout import sb3_batch_policy, sb3_policy
 
     before = torch.get_num_threads()
@@ -65,18 +67,20 @@ def test_actions_are_bit_identical_to_sb3(path, threads):
         want, _ = sb3.predict(obs, deterministic=True)
         got, state = actor.predict(obs, deterministic=True)
         assert state is None and got.shape == want.shape == (len(obs), *A) and got.dtype == want.dtype == np.float32
-        np.testing.assert_array_equal(got, want)
+        np.testing.assert_allclose(got, want, rtol=0, atol=ACT_TOL)
+        assert np.abs(want).max() > 1e4 * ACT_TOL  # the tolerance is small against the actions
         for o in obs[::3]:  # one row: (D,) -> (A,), (1, D) -> (1, A)
             for x in (o, o[None], o.astype(np.float64)):
                 w, g = sb3.predict(x, deterministic=True)[0], actor.predict(x, deterministic=True)[0]
                 assert g.shape == w.shape and g.dtype == w.dtype
-                np.testing.assert_array_equal(g, w)
-        np.testing.assert_array_equal(got[:7], actor.predict(obs[:7], deterministic=True)[0])  # other batch sizes
+                np.testing.assert_allclose(g, w, rtol=0, atol=ACT_TOL)
+        np.testing.assert_allclose(got[:7], actor.predict(obs[:7], deterministic=True)[0], rtol=0, atol=ACT_TOL)
         # the rollout's wrappers, on raw observations
         raw = norm.mean + np.sqrt(norm.var) * np.random.default_rng(1).normal(0.0, 1.0, (20, D))
-        np.testing.assert_array_equal(sb3_batch_policy(actor, norm)(raw), sb3_batch_policy(sb3, norm)(raw))
-        np.testing.assert_array_equal(np.array([sb3_policy(actor, norm)(r) for r in raw]),
-                                      np.array([sb3_policy(sb3, norm)(r) for r in raw]))
+        np.testing.assert_allclose(sb3_batch_policy(actor, norm)(raw), sb3_batch_policy(sb3, norm)(raw),
+                                   rtol=0, atol=ACT_TOL)
+        np.testing.assert_allclose(np.array([sb3_policy(actor, norm)(r) for r in raw]),
+                                   np.array([sb3_policy(sb3, norm)(r) for r in raw]), rtol=0, atol=ACT_TOL)
     finally:
         torch.set_num_threads(before)
 
@@ -90,13 +94,14 @@ def test_actions_beyond_the_bounds_are_clipped_like_sb3(tmp_path):
     actor, sb3, norm, _ = _both(_copy(tmp_path, tensors=push))
     obs = _observations(norm, 54, seed=2)
     got, want = actor.predict(obs, deterministic=True)[0], sb3.predict(obs, deterministic=True)[0]
-    np.testing.assert_array_equal(got, want)
+    np.testing.assert_allclose(got, want, rtol=0, atol=ACT_TOL)
     assert (got[:, 0] == 1.0).all() and (got[:, 1] == -1.0).all() and (np.abs(got[:, 2:]) < 1.0).any()
     for o in obs[:50]:
-        np.testing.assert_array_equal(actor.predict(o, deterministic=True)[0], sb3.predict(o, deterministic=True)[0])
+        np.testing.assert_allclose(actor.predict(o, deterministic=True)[0], sb3.predict(o, deterministic=True)[0],
+                                   rtol=0, atol=ACT_TOL)
 
 
-def test_loading_and_acting_imports_neither_sb3_nor_dynamo():
+def test_loading_and_acting_imports_neither_torch_nor_sb3():
     code = f"""
 import sys
 import numpy as np
@@ -107,7 +112,7 @@ b = load_bundle({str(ROOT / "seamgen/policies/kr16-gun")!r})
 policy, norm = load_policy(b)
 a = sb3_policy(policy, norm)(np.zeros(b.meta["spec"]["observation_shape"]))
 assert a.shape == (6,), a.shape
-print(sorted(m for m in ("stable_baselines3", "torch._dynamo") if m in sys.modules))
+print(sorted(m for m in ("stable_baselines3", "torch") if m in sys.modules))
 """
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=300)
     assert r.returncode == 0, r.stderr

@@ -1,9 +1,11 @@
-"""The policy for acting: the actor of a policy bundle's network alone, in plain torch, with
-SB3's deterministic `predict` (`ActorPolicy`), and the names and shapes of the state dict the
+"""The policy for acting: the actor of a policy bundle's network alone, in numpy, with SB3's
+deterministic `predict` (`ActorPolicy`), and the names and shapes of the state dict the
 settings give (`state_shapes`, `check_state`). A rollout of a loaded policy (`learn --load`,
-the zero-shot generalist, `regress`) imports neither stable_baselines3 nor the optimizer's
-torch._dynamo (`seamgen.rl.bundle.load_policy` uses this module); training rebuilds SB3's
-whole policy (`bundle.build_policy`)."""
+the zero-shot generalist, `regress`) imports neither torch (~1.5-2 s) nor stable_baselines3
+(`seamgen.rl.bundle.load_policy` uses this module, with the weights read by
+safetensors.numpy); training rebuilds SB3's whole policy (`bundle.build_policy`). numpy's
+float32 products sum in another order than torch's: the actions agree with SB3's to float32
+round-off (tests/test_policy_infer.py), not bit for bit."""
 
 from __future__ import annotations
 
@@ -44,22 +46,20 @@ def check_state(sd: dict, shapes: dict[str, tuple[int, ...]]) -> str | None:
 
 
 class ActorPolicy:
-    """The deterministic action of `build_policy`'s SB3 policy without SB3: its actor
-    (mlp_extractor.policy_net: Linear + Tanh per layer) and action_net as one torch
-    Sequential, no critic, no optimizer (SB3's builds an Adam, which imports torch._dynamo).
-    `predict` is ActorCriticPolicy.predict(deterministic=True) for a Box action space: the
-    observation as float32, the Gaussian's mean action_net(latent), reshaped to
-    (-1, *action_shape), clipped to [low, high] in numpy; one observation in, one action out."""
+    """The deterministic action of `build_policy`'s SB3 policy without SB3 or torch: its actor
+    (mlp_extractor.policy_net: Linear + Tanh per layer) and action_net as float32 numpy
+    layers (W, b), no critic. `predict` is ActorCriticPolicy.predict(deterministic=True) for a
+    Box action space: the observation as float32, the Gaussian's mean action_net(latent),
+    reshaped to (-1, *action_shape), clipped to [low, high]; one observation in, one action
+    out."""
 
-    def __init__(self, net, obs_shape, action_shape, low: float, high: float):
-        self.net = net.eval()
+    def __init__(self, layers, obs_shape, action_shape, low: float, high: float):
+        self.layers = [(np.ascontiguousarray(W.T, np.float32), np.asarray(b, np.float32)) for W, b in layers]
         self.obs_shape, self.action_shape = tuple(obs_shape), tuple(action_shape)
         self.low = np.full(self.action_shape, np.float32(low), np.float32)
         self.high = np.full(self.action_shape, np.float32(high), np.float32)
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = False):
-        import torch
-
         if not deterministic:
             raise ValueError("ActorPolicy gives deterministic actions only")
         obs = np.array(observation)
@@ -69,24 +69,18 @@ class ActorPolicy:
             vectorized = True
         else:
             raise ValueError(f"observation of shape {obs.shape}, not {self.obs_shape} or (n, {self.obs_shape})")
-        x = torch.as_tensor(obs.reshape((-1, *self.obs_shape))).float().flatten(1)
-        with torch.no_grad():
-            actions = self.net(x)
-        actions = np.clip(actions.cpu().numpy().reshape((-1, *self.action_shape)), self.low, self.high)
+        x = obs.reshape(len(obs) if vectorized else 1, -1).astype(np.float32)
+        for Wt, b in self.layers[:-1]:
+            x = np.tanh(x @ Wt + b)
+        Wt, b = self.layers[-1]
+        actions = np.clip((x @ Wt + b).reshape((-1, *self.action_shape)), self.low, self.high)
         return (actions if vectorized else actions.squeeze(axis=0)), state
 
 
 def build_actor(obs_shape, action_shape, low: float, high: float, net_arch, sd: dict) -> ActorPolicy:
-    """The ActorPolicy of a policy state dict that fits `state_shapes` (`check_state`)."""
-    import torch
-
-    layers, last = [], int(np.prod(obs_shape))
-    for n in net_arch:
-        layers += [torch.nn.Linear(last, n), torch.nn.Tanh()]
-        last = n
-    net = torch.nn.Sequential(*layers, torch.nn.Linear(last, int(np.prod(action_shape))))
-    pi = "mlp_extractor.policy_net."  # its layer i is the Sequential's i; action_net follows them
-    mine = {name[len(pi):]: v for name, v in sd.items() if name.startswith(pi)}
-    mine.update({f"{len(layers)}.{p}": sd[f"action_net.{p}"] for p in ("weight", "bias")})
-    net.load_state_dict(mine, strict=True)
-    return ActorPolicy(net, obs_shape, action_shape, low, high)
+    """The ActorPolicy of a policy state dict (numpy arrays or torch tensors) that fits
+    `state_shapes` (`check_state`)."""
+    pi = "mlp_extractor.policy_net."  # Linear layers at 0, 2, 4, ... (Tanh between them)
+    names = [f"{pi}{2 * i}." for i in range(len(net_arch))] + ["action_net."]
+    return ActorPolicy([(np.asarray(sd[n + "weight"]), np.asarray(sd[n + "bias"])) for n in names],
+                       obs_shape, action_shape, low, high)

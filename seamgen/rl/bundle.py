@@ -128,9 +128,10 @@ class Bundle:
     def _expected_sha(self, name: str) -> str | None:
         return (self.meta.get("files") or {}).get(name)
 
-    def weights(self) -> tuple[dict, dict | None]:
-        """(policy state dict, optimizer state dict or None), checked against meta.json."""
-        return read_weights(self.weights_path, self._expected_sha(WEIGHTS))
+    def weights(self, arrays: bool = False) -> tuple[dict, dict | None]:
+        """(policy state dict, optimizer state dict or None), checked against meta.json
+        (`read_weights`; arrays: numpy instead of torch)."""
+        return read_weights(self.weights_path, self._expected_sha(WEIGHTS), arrays)
 
     def obs_stats(self) -> dict:
         """The VecNormalize statistics (`read_obs_stats`), checked against meta.json."""
@@ -281,10 +282,14 @@ def _read_checked(path: Path, sha: str | None) -> bytes:
     return data
 
 
-def read_weights(path: Path, sha: str | None = None) -> tuple[dict, dict | None]:
-    """(policy state dict, optimizer state dict or None) of a weights file. Only parses:
-    safetensors' header is JSON and its tensors raw numbers."""
-    from safetensors.torch import load
+def read_weights(path: Path, sha: str | None = None, arrays: bool = False) -> tuple[dict, dict | None]:
+    """(policy state dict, optimizer state dict or None) of a weights file, as torch tensors
+    or with `arrays` as numpy arrays (no torch import: acting). Only parses: safetensors'
+    header is JSON and its tensors raw numbers."""
+    if arrays:
+        from safetensors.numpy import load
+    else:
+        from safetensors.torch import load
 
     data = _read_checked(path, sha)
     try:
@@ -440,8 +445,8 @@ def load_weights_into(policy, weights: tuple[dict, dict | None], where) -> None:
 def load_policy(bundle: Bundle):
     """(policy, frozen observation normaliser) of a bundle, on the CPU: an `ActorPolicy`
     rebuilt from meta.json, its weights checked against the names and shapes the settings give
-    (the critic's and log_std too, though acting needs neither) and loaded. Neither SB3 nor an
-    optimizer: training code rebuilds SB3's policy with `build_policy` + `load_weights_into`.
+    (the critic's and log_std too, though acting needs neither) and loaded. Neither torch, SB3
+    nor an optimizer: training code rebuilds SB3's policy with `build_policy` + `load_weights_into`.
     Both have what `rollout.sb3_policy` calls (`predict`, `normalize_obs`); no pickle is read."""
     from seamgen.rl.actor import build_actor, check_state, state_shapes
 
@@ -452,7 +457,7 @@ def load_policy(bundle: Bundle):
         shapes = state_shapes(obs_shape, action_shape, ppo)
     except Exception as e:  # noqa: BLE001 - missing or malformed keys
         raise PolicyError(f"meta.json cannot rebuild the policy: {type(e).__name__}: {e}", bundle.path / META) from None
-    sd = bundle.weights()[0]
+    sd = bundle.weights(arrays=True)[0]
     why = check_state(sd, shapes)
     if why:
         raise PolicyError(f"the weights do not fit the network rebuilt from the settings: {why}", bundle.weights_path)

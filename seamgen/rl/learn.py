@@ -151,7 +151,7 @@ def _zero_shot(wc, scene, bundle):
 
 def _train_and_roll(wc, scene, cfg: TrainConfig, ckpt_dir: Path, init, resume: bool, progress, tensorboard,
                     budget_s: float | None, until_gate: bool = False):
-    from seamgen.rl.bundle import check_spaces, make_meta, save_bundle
+    from seamgen.rl.bundle import check_spaces, load_bundle, load_policy, make_meta, save_bundle
     from seamgen.rl.rollout import rollout
 
     starts = start_configs(wc, scene, cfg.env)
@@ -164,7 +164,8 @@ def _train_and_roll(wc, scene, cfg: TrainConfig, ckpt_dir: Path, init, resume: b
     # the bundle records the inputs of the cell as given (file order): `--load RUN` on that cell
     meta = make_meta(wc, env, cfg, starts, cfg.seed, figures)
     bundle_dir = save_bundle(Path(ckpt_dir) / "bundle", res.best_dir / MODEL, res.best_dir / VECNORM, meta)
-    policy = sb3_policy(res.model, res.vecnorm)
+    # the run's path is what its policy/ gives (`--load RUN` and regress act the same way)
+    policy = sb3_policy(*load_policy(load_bundle(bundle_dir)))
     out = rollout(wc, env, scene, policy)
     return out, figures, bundle_dir, _policy_legs(scene, cfg.env, policy)
 
