@@ -164,6 +164,7 @@ def test_a_failing_zero_shot_is_fine_tuned_within_its_budget_then_exit_1(general
     t = m["train"]
     assert t["source"] == "fine-tune" and t["stopped_at_budget"] and t["budget_s"] == 3.0
     assert 0 < t["timesteps"] < 40_960 and t["zero_shot_failed"]
+    assert t["zero_shot_starts_tried"] and all(n >= 1 for n in t["zero_shot_starts_tried"].values())  # other starts first
     assert t["policy"]["name"] == "tiny-gun"
 
 

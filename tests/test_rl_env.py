@@ -137,6 +137,31 @@ def test_start_spins_hold_half_a_turn_once():
     assert len(part) == 19 and np.isclose(part, 90 * DEG).any() and np.isclose(part, -90 * DEG).any()
 
 
+def test_start_alternatives_are_other_clear_starts_apart_from_each_other_in_cost_order(plate):
+    """What a failed zero-shot rollout tries: reaching the first reference pose at their
+    nozzle rotation, clear, none within ALT_APART_RAD of the default start or of one before
+    it, in order of joint time from home (the default start being the cheapest)."""
+    from seamgen.rl.env import ALT_APART_RAD, Start, _home_cost, start_alternatives
+
+    wc, scene, starts = plate
+    cfg = EnvConfig()
+    alts = start_alternatives(wc, scene, cfg, 0, 6)
+    assert 2 <= len(alts) <= 6 and all(isinstance(a, Start) for a in alts)
+    Q = np.array([starts[0].q] + [a.q for a in alts])
+    for i in range(len(Q)):
+        assert all(np.max(np.abs(Q[i] - Q[j])) >= ALT_APART_RAD - 1e-12 for j in range(i))
+    cost = _home_cost(wc, Q)
+    assert np.all(np.diff(cost) >= -1e-12)
+    assert np.all(np.asarray(scene.clearance_batch(Q)[0]) >= cfg.start_clearance_mm * MM)
+    leg = wc.legs[0]
+    for a in alts:
+        T = wc.chain.fk(a.q)
+        R = leg.frames[0][:3, :3] @ np.array([[np.cos(a.spin), -np.sin(a.spin), 0], [np.sin(a.spin), np.cos(a.spin), 0],
+                                              [0, 0, 1.0]])
+        assert np.linalg.norm(T[:3, 3] - leg.frames[0][:3, 3]) < 1e-5 and np.abs(T[:3, :3] - R).max() < 1e-5
+    assert len(start_alternatives(wc, scene, cfg, 0, 1)) == 1
+
+
 def test_tilt_residual_is_bounded(plate):
     env = make_env(plate)
     env.reset(options={"noise": False})

@@ -55,6 +55,7 @@ REST_LINKS = (1, 2)  # checked within the penalty margin only (cheap), no featur
 POS_OBS_SCALE = 1.0 * MM  # relative target position in mm
 ROT_OBS_SCALE = DEG  # rotation-matrix differences in ~degrees
 OBS_CLIP = 100.0
+ALT_APART_RAD = 20.0 * DEG  # start_alternatives: this far apart in some joint, or it is the same start
 
 
 # single 3-vector helpers: numpy's batched cross/norm/Rodrigues cost ~10 µs a call, several
@@ -207,33 +208,68 @@ def start_configs(wc, scene, cfg: EnvConfig = EnvConfig()) -> list[Start]:
     clearance of the arm + gun) take the one nearest the home pose in joint time, else the
     clearest one. This is the first column of the `search` planner's graph without the
     search, a fraction of a second per leg."""
-    chain, pl = wc.chain, wc.cell.planner
-    lo, hi = spin_range(wc)
-    step = pl.axis_rotation_step_deg * DEG
-    spins = start_spins(lo, hi, step) if cfg.start_spin_deg is None else np.array([cfg.start_spin_deg * DEG])
+    chain = wc.chain
     out = []
     for leg in wc.legs:
-        T0 = leg.frames[0]
-        Rz = np.broadcast_to(np.eye(4), (len(spins), 4, 4)).copy()
-        Rz[:, :3, :3] = axis_angle_matrix(np.array([0.0, 0.0, 1.0]), spins)
-        sols = chain.ik_all_many(T0[None] @ Rz)
-        Q = np.vstack([s for s in sols if len(s)]) if any(len(s) for s in sols) else np.zeros((0, chain.n))
-        K = np.concatenate([np.full(len(s), k) for k, s in enumerate(sols)]) if len(Q) else np.zeros(0, int)
+        Q, spin = _leg_candidates(wc, cfg, leg)
         if len(Q) == 0:
-            out.append(Start(chain.ik(T0, wc.home, iters=500).q, 0.0))
+            out.append(Start(chain.ik(leg.frames[0], wc.home, iters=500).q, 0.0))
             continue
-        margin = np.minimum(Q - chain.lower, chain.upper - Q).min(1)
-        ok = (margin >= pl.limit_margin_deg * DEG) & (chain.wrist_angle(Q) >= pl.wrist_min_deg * DEG)
-        if not ok.any():
-            ok = margin >= 0
-        Q, K = Q[ok], K[ok]
-        if len(Q) == 0:
-            out.append(Start(chain.ik(T0, wc.home, iters=500).q, 0.0))
-            continue
-        i = _nearest_clear(scene, Q, np.sum(((Q - wc.home) / chain.robot.velocity) ** 2, axis=1),
-                           cfg.start_clearance_mm * MM)
-        out.append(Start(Q[i].copy(), float(spins[K[i]])))
+        i = _nearest_clear(scene, Q, _home_cost(wc, Q), cfg.start_clearance_mm * MM)
+        out.append(Start(Q[i].copy(), float(spin[i])))
     return out
+
+
+def start_alternatives(wc, scene, cfg: EnvConfig, k: int, n: int, apart: float = ALT_APART_RAD) -> list[Start]:
+    """Up to n other starts of leg k than `start_configs`' (the next ones in its order of
+    joint time from home, each at least `start_clearance_mm` clear), each at least `apart`
+    (rad, in some joint) from every start before it: another IK branch, another turn of A4 or
+    A6, another nozzle rotation. What a zero-shot rollout tries when its start leads into a
+    joint limit or the body (seamgen.rl.learn)."""
+    Q, spin = _leg_candidates(wc, cfg, wc.legs[k])
+    if len(Q) == 0:
+        return []
+    order = np.argsort(_home_cost(wc, Q), kind="stable")
+    clear = _scene_clearance(scene, Q[order])
+    kept: list[int] = []
+    for i, c in zip(order, clear):
+        if c >= cfg.start_clearance_mm * MM and all(np.max(np.abs(Q[i] - Q[j])) >= apart for j in kept):
+            kept.append(int(i))
+        if len(kept) > n:
+            break
+    return [Start(Q[i].copy(), float(spin[i])) for i in kept[1:]]
+
+
+def _scene_clearance(scene, Q: np.ndarray) -> np.ndarray:
+    return np.asarray(scene.clearance_batch(Q)[0]) if len(Q) else np.zeros(0)
+
+
+def _home_cost(wc, Q: np.ndarray) -> np.ndarray:
+    """Squared joint time (s²) from the home pose at the joints' velocity limits."""
+    return np.sum(((Q - wc.home) / wc.chain.robot.velocity) ** 2, axis=1)
+
+
+def _leg_candidates(wc, cfg: EnvConfig, leg) -> tuple[np.ndarray, np.ndarray]:
+    """The start candidates of a leg: (Q (C, n), their nozzle rotations (C,)), every IK
+    solution at the first reference pose rotated by each start spin, inside the joint-limit
+    margin and away from the wrist singularity (inside the limits when none is); empty when
+    no solution reaches it."""
+    chain, pl = wc.chain, wc.cell.planner
+    lo, hi = spin_range(wc)
+    spins = start_spins(lo, hi, pl.axis_rotation_step_deg * DEG) if cfg.start_spin_deg is None \
+        else np.array([cfg.start_spin_deg * DEG])
+    Rz = np.broadcast_to(np.eye(4), (len(spins), 4, 4)).copy()
+    Rz[:, :3, :3] = axis_angle_matrix(np.array([0.0, 0.0, 1.0]), spins)
+    sols = chain.ik_all_many(leg.frames[0][None] @ Rz)
+    if not any(len(x) for x in sols):
+        return np.zeros((0, chain.n)), np.zeros(0)
+    Q = np.vstack([x for x in sols if len(x)])
+    K = np.concatenate([np.full(len(x), k) for k, x in enumerate(sols)])
+    margin = np.minimum(Q - chain.lower, chain.upper - Q).min(1)
+    ok = (margin >= pl.limit_margin_deg * DEG) & (chain.wrist_angle(Q) >= pl.wrist_min_deg * DEG)
+    if not ok.any():
+        ok = margin >= 0
+    return Q[ok], spins[K[ok]]
 
 
 def _nearest_clear(scene, Q: np.ndarray, cost: np.ndarray, clearance: float, chunk: int = 8) -> int:

@@ -24,6 +24,10 @@ FINE_TUNE_STEPS_PER_S = 20_000  # above what 2 cores train (~4-7k steps/s): the 
 # step) instead of the body's distance field, which takes 2-7 s to build on a body never seen
 # and pays off only for training's batches (docs/learn.md "Zero-shot")
 ZERO_SHOT_CLEARANCE = "fcl"
+# other starts a failed zero-shot rollout tries per leg (another IK branch, turn of A4 / A6 or
+# nozzle rotation: a start that runs into a joint limit is the generalist's commonest miss;
+# each try is one rollout, ~0.2-0.6 s) before the fine-tune
+ZERO_SHOT_STARTS = 8
 
 
 @dataclass
@@ -100,6 +104,7 @@ def learn(wc, cfg: TrainConfig, ckpt_dir: Path, load=None, init_from=None, resum
                 return _outcome(wc, scene, out, roll, order, {**figures, "source": "zero-shot", "timesteps": 0},
                                 g.path)
             failed = [f"seam {s['id']}: {s['reason']}" for s in out.metrics["seams"] if not s["ok"]]
+            tried = figures.get("starts_tried")
             note(f"zero-shot: generalist {g.path.name!r} failed ({'; '.join(failed) or 'gates'}); fine-tuning it "
                  f"for at most {budget_s:g} s")
             # the wall budget bounds it, not a step count: it stops at the first evaluation that
@@ -109,7 +114,8 @@ def learn(wc, cfg: TrainConfig, ckpt_dir: Path, load=None, init_from=None, resum
                                              "eval_every": cfg.eval_every, "checkpoint_every": cfg.checkpoint_every})
             out, figures, bundle_dir, roll = _train_and_roll(wc, scene, ft, ckpt_dir, g, False, progress,
                                                              tensorboard, budget_s, until_gate=True)
-            figures.update(source="fine-tune", policy=_policy_ref(g), zero_shot_failed=failed)
+            figures.update(source="fine-tune", policy=_policy_ref(g), zero_shot_failed=failed,
+                           zero_shot_starts_tried=tried)
             return _outcome(wc, scene, out, roll, order, figures, bundle_dir)
     init = None
     if init_from is not None:
@@ -146,7 +152,36 @@ def _zero_shot(wc, scene, bundle):
     model, vecnorm = load_policy(bundle)
     policy = sb3_policy(model, vecnorm)
     out = rollout(wc, env, scene, policy)
-    return out, {**bundle.meta.get("train", {}), "policy": _policy_ref(bundle)}, _policy_legs(scene, env_cfg, policy)
+    figures = {**bundle.meta.get("train", {}), "policy": _policy_ref(bundle)}
+    if is_generalist(bundle) and not out.ok:
+        out, figures["starts_tried"] = _other_starts(wc, scene, env_cfg, policy, starts, out)
+    return out, figures, _policy_legs(scene, env_cfg, policy)
+
+
+def _other_starts(wc, scene, env_cfg, policy, starts, out):
+    """A zero-shot rollout that failed, tried again from other starts (`start_alternatives`,
+    at most ZERO_SHOT_STARTS per leg) on every leg that failed; the first start whose
+    rollout passes that leg's evaluation is kept. Returns (the rollout of the starts kept,
+    per failed leg the number of other starts rolled out)."""
+    from seamgen.plan.evaluate import evaluate_leg, first_failure
+    from seamgen.rl.env import start_alternatives
+    from seamgen.rl.rollout import joint_path, rollout, run_episode, stop_reason
+
+    starts, tried = list(starts), {}
+    for k, (leg, seam) in enumerate(zip(wc.legs, out.metrics["seams"])):
+        if seam["ok"]:
+            continue
+        tried[leg.id] = 0
+        for alt in start_alternatives(wc, scene, env_cfg, k, ZERO_SHOT_STARTS):
+            tried[leg.id] += 1
+            trial = starts[:k] + [alt] + starts[k + 1:]
+            ro = run_episode(SeamEnv(wc, trial, env_cfg, scene=scene), policy, k)
+            if not stop_reason(ro) and first_failure(evaluate_leg(wc, scene, leg, joint_path(leg, ro)), wc) is None:
+                starts = trial
+                break
+    again = rollout(wc, SeamEnv(wc, starts, env_cfg, scene=scene), scene, policy)
+    return (again if sum(s["ok"] for s in again.metrics["seams"]) > sum(s["ok"] for s in out.metrics["seams"])
+            else out), tried
 
 
 def _train_and_roll(wc, scene, cfg: TrainConfig, ckpt_dir: Path, init, resume: bool, progress, tensorboard,
