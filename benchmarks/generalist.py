@@ -97,7 +97,8 @@ def run_item(job: dict) -> dict:
             wall = time.perf_counter() - t
             r = figures(out.metrics, out.gates, wall)
             if train is not None:
-                r["train"] = {k: train.get(k) for k in ("source", "timesteps", "wall_s", "stopped_at_budget")}
+                r["train"] = {k: train.get(k) for k in ("source", "timesteps", "wall_s", "stopped_at_budget",
+                                                          "starts_tried", "zero_shot_starts_tried")}
             if job["check"]:
                 r["check"] = check(wc, out, folder / f"run-{m}", policy_dir)
             row[m] = r
@@ -126,6 +127,11 @@ def summarise(rows: list[dict], methods) -> dict:
     fams = sorted({r["family"] for r in rows})
     out = {"all_tasks": {m: _rates([r for r in rows if r["family"] != "example cell"], m) for m in methods},
            "families": {f: {m: _rates([r for r in rows if r["family"] == f], m) for m in methods} for f in fams}}
+    # the tasks some method made a passing timed program for: what is left is the generator's
+    # (reachable, but no method seals it at the cell's speed floor)
+    some = [r for r in rows if r["family"] != "example cell"
+            and any(((r.get(m) or {}).get("check") or {}).get("ok") for m in methods)]
+    out["sealed_by_some_method"] = {m: _rates(some, m) for m in methods}
     a = out["all_tasks"]
     if "zero-shot" in a and "search" in a and a["search"]["median_wall_s"]:
         out["zero_shot_wall_over_search"] = round(a["zero-shot"]["median_wall_s"] / a["search"]["median_wall_s"], 4) \
@@ -142,7 +148,10 @@ def table(result: dict) -> str:
     lines = ["| family | n | " + " | ".join(f"{m} path / program / median s" for m in methods) + " |",
              "|---|---|" + "---|" * len(methods)]
     s = result["summary"]
-    for name, block in [("all test tasks", s["all_tasks"]), *s["families"].items()]:
+    blocks = [("all test tasks", s["all_tasks"])]
+    if "sealed_by_some_method" in s:
+        blocks.append(("test tasks some method seals", s["sealed_by_some_method"]))
+    for name, block in [*blocks, *s["families"].items()]:
         n = max((block[m]["n"] for m in methods), default=0)
         cells = [f"{_f(block[m]['path_pass_rate'])} / {_f(block[m].get('program_pass_rate'))} / "
                  f"{_f(block[m]['median_wall_s'], 1)}" for m in methods]
