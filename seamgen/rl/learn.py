@@ -167,7 +167,7 @@ def _other_starts(wc, scene, env_cfg, policy, starts, out):
     from seamgen.rl.env import start_alternatives
     from seamgen.rl.rollout import joint_path, rollout, run_episode, stop_reason
 
-    starts, tried = list(starts), {}
+    original, starts, tried = starts, list(starts), {}
     for k, (leg, seam) in enumerate(zip(wc.legs, out.metrics["seams"])):
         if seam["ok"]:
             continue
@@ -179,6 +179,8 @@ def _other_starts(wc, scene, env_cfg, policy, starts, out):
             if not stop_reason(ro) and first_failure(evaluate_leg(wc, scene, leg, joint_path(leg, ro)), wc) is None:
                 starts = trial
                 break
+    if all(a is b for a, b in zip(starts, original)):  # no other start passed: the first rollout stands
+        return out, tried
     again = rollout(wc, SeamEnv(wc, starts, env_cfg, scene=scene), scene, policy)
     return (again if sum(s["ok"] for s in again.metrics["seams"]) > sum(s["ok"] for s in out.metrics["seams"])
             else out), tried
