@@ -131,7 +131,7 @@ def test_round_trip_gives_the_same_actions(made):
     assert set(bundle.meta["files"]) == {"model.safetensors", "vecnormalize.json"}
 
 
-def test_convert_gives_bit_identical_actions(made, tmp_path, capsys):
+def test_convert_gives_the_same_actions(made, tmp_path, capsys):
     from stable_baselines3 import PPO
 
     from seamgen.rl.bundle import load_bundle, load_policy

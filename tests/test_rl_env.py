@@ -145,7 +145,7 @@ def test_start_alternatives_are_other_clear_starts_apart_from_each_other_in_cost
 
     wc, scene, starts = plate
     cfg = EnvConfig()
-    alts = start_alternatives(wc, scene, cfg, 0, 6)
+    alts = start_alternatives(wc, scene, cfg, 0, starts[0], 6)
     assert 2 <= len(alts) <= 6 and all(isinstance(a, Start) for a in alts)
     Q = np.array([starts[0].q] + [a.q for a in alts])
     for i in range(len(Q)):
@@ -159,7 +159,7 @@ def test_start_alternatives_are_other_clear_starts_apart_from_each_other_in_cost
         R = leg.frames[0][:3, :3] @ np.array([[np.cos(a.spin), -np.sin(a.spin), 0], [np.sin(a.spin), np.cos(a.spin), 0],
                                               [0, 0, 1.0]])
         assert np.linalg.norm(T[:3, 3] - leg.frames[0][:3, 3]) < 1e-5 and np.abs(T[:3, :3] - R).max() < 1e-5
-    assert len(start_alternatives(wc, scene, cfg, 0, 1)) == 1
+    assert len(start_alternatives(wc, scene, cfg, 0, starts[0], 1)) == 1
 
 
 def test_tilt_residual_is_bounded(plate):

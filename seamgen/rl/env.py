@@ -220,28 +220,23 @@ def start_configs(wc, scene, cfg: EnvConfig = EnvConfig()) -> list[Start]:
     return out
 
 
-def start_alternatives(wc, scene, cfg: EnvConfig, k: int, n: int, apart: float = ALT_APART_RAD) -> list[Start]:
-    """Up to n other starts of leg k than `start_configs`' (the next ones in its order of
-    joint time from home, each at least `start_clearance_mm` clear), each at least `apart`
-    (rad, in some joint) from every start before it: another IK branch, another turn of A4 or
-    A6, another nozzle rotation. What a zero-shot rollout tries when its start leads into a
-    joint limit or the body (seamgen.rl.learn)."""
+def start_alternatives(wc, scene, cfg: EnvConfig, k: int, first: Start, n: int,
+                       apart: float = ALT_APART_RAD) -> list[Start]:
+    """Up to n other starts of leg k than `first` (its `start_configs` start): the next ones
+    in its order of joint time from home, each at least `start_clearance_mm` clear and at
+    least `apart` (rad, in some joint) from `first` and every start before it — another IK
+    branch, another turn of A4 or A6, another nozzle rotation. What a zero-shot rollout tries
+    when its start leads into a joint limit or the body (seamgen.rl.learn)."""
     Q, spin = _leg_candidates(wc, cfg, wc.legs[k])
-    if len(Q) == 0:
-        return []
     order = np.argsort(_home_cost(wc, Q), kind="stable")
-    clear = _scene_clearance(scene, Q[order])
-    kept: list[int] = []
+    clear = np.asarray(scene.clearance_batch(Q[order])[0]) if len(Q) else np.zeros(0)
+    kept = [first]
     for i, c in zip(order, clear):
-        if c >= cfg.start_clearance_mm * MM and all(np.max(np.abs(Q[i] - Q[j])) >= apart for j in kept):
-            kept.append(int(i))
         if len(kept) > n:
             break
-    return [Start(Q[i].copy(), float(spin[i])) for i in kept[1:]]
-
-
-def _scene_clearance(scene, Q: np.ndarray) -> np.ndarray:
-    return np.asarray(scene.clearance_batch(Q)[0]) if len(Q) else np.zeros(0)
+        if c >= cfg.start_clearance_mm * MM and all(np.max(np.abs(Q[i] - s.q)) >= apart for s in kept):
+            kept.append(Start(Q[i].copy(), float(spin[i])))
+    return kept[1:]
 
 
 def _home_cost(wc, Q: np.ndarray) -> np.ndarray:

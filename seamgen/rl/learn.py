@@ -139,12 +139,12 @@ def _zero_shot(wc, scene, bundle):
     """Roll a finished policy out on the cell (no training): (RolloutOutcome, train figures,
     `_policy_legs` of the policy)."""
     from seamgen.rl.bundle import check_spaces, load_policy
+    from seamgen.rl.generalist import is_generalist
     from seamgen.rl.rollout import rollout
 
-    from seamgen.rl.generalist import is_generalist
-
+    generalist = is_generalist(bundle)
     env_cfg = TrainConfig.model_validate(bundle.meta["config"]).env
-    if is_generalist(bundle):  # a body it never saw: FCL's exact clearance, no distance field to build
+    if generalist:  # a body it never saw: FCL's exact clearance, no distance field to build
         env_cfg = env_cfg.model_copy(update={"clearance_backend": ZERO_SHOT_CLEARANCE})
     starts = start_configs(wc, scene, env_cfg)
     env = SeamEnv(wc, starts, env_cfg, scene=scene)
@@ -153,7 +153,7 @@ def _zero_shot(wc, scene, bundle):
     policy = sb3_policy(model, vecnorm)
     out = rollout(wc, env, scene, policy)
     figures = {**bundle.meta.get("train", {}), "policy": _policy_ref(bundle)}
-    if is_generalist(bundle) and not out.ok:
+    if generalist and not out.ok:
         out, figures["starts_tried"] = _other_starts(wc, scene, env_cfg, policy, starts, out)
     return out, figures, _policy_legs(scene, env_cfg, policy)
 
@@ -167,23 +167,22 @@ def _other_starts(wc, scene, env_cfg, policy, starts, out):
     from seamgen.rl.env import start_alternatives
     from seamgen.rl.rollout import joint_path, rollout, run_episode, stop_reason
 
-    original, starts, tried = starts, list(starts), {}
+    starts, tried, changed = list(starts), {}, False
     for k, (leg, seam) in enumerate(zip(wc.legs, out.metrics["seams"])):
         if seam["ok"]:
             continue
         tried[leg.id] = 0
-        for alt in start_alternatives(wc, scene, env_cfg, k, ZERO_SHOT_STARTS):
+        for alt in start_alternatives(wc, scene, env_cfg, k, starts[k], ZERO_SHOT_STARTS):
             tried[leg.id] += 1
             trial = starts[:k] + [alt] + starts[k + 1:]
             ro = run_episode(SeamEnv(wc, trial, env_cfg, scene=scene), policy, k)
             if not stop_reason(ro) and first_failure(evaluate_leg(wc, scene, leg, joint_path(leg, ro)), wc) is None:
-                starts = trial
+                starts, changed = trial, True
                 break
-    if all(a is b for a, b in zip(starts, original)):  # no other start passed: the first rollout stands
+    if not changed:  # no other start passed: the first rollout stands
         return out, tried
-    again = rollout(wc, SeamEnv(wc, starts, env_cfg, scene=scene), scene, policy)
-    return (again if sum(s["ok"] for s in again.metrics["seams"]) > sum(s["ok"] for s in out.metrics["seams"])
-            else out), tried
+    # the legs' rollouts are deterministic: this one has each leg that passed above pass again
+    return rollout(wc, SeamEnv(wc, starts, env_cfg, scene=scene), scene, policy), tried
 
 
 def _train_and_roll(wc, scene, cfg: TrainConfig, ckpt_dir: Path, init, resume: bool, progress, tensorboard,
